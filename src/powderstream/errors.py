@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
 """Errors that the user should see as a message, never as a traceback.
 
 Every error raised for bad input derives from :class:`PowderstreamError`; the CLI catches it,
@@ -16,13 +17,41 @@ class PowderstreamError(Exception):
 
 
 class CaseError(PowderstreamError):
-    """A case value that breaks a rule: names the key path, the value and the rule."""
+    """A case value that breaks a rule: names the key path, the value and the rule.
 
-    def __init__(self, key: str, value: Any, rule: str):
+    ``violations`` lists every broken rule when one validation found several (the message then
+    lists them all); ``key``/``value``/``rule`` are those of the first. ``source`` is the file.
+    """
+
+    def __init__(
+        self,
+        key: str,
+        value: Any,
+        rule: str,
+        *,
+        source: str | None = None,
+        violations: list[CaseError] | None = None,
+    ):
         self.key = key
         self.value = value
         self.rule = rule
-        super().__init__(f"{key} = {value!r}: {rule}")
+        self.source = source
+        self.violations = violations if violations is not None else [self]
+        super().__init__(self._message())
+
+    def _message(self) -> str:
+        where = f" in {self.source}" if self.source else ""
+        if len(self.violations) <= 1:
+            return f"{self.key} = {self.value!r}: {self.rule}" + (f" ({self.source})" if self.source else "")
+        lines = [f"{len(self.violations)} invalid values{where}:"]
+        lines += [f"  - {v.key} = {v.value!r}: {v.rule}" for v in self.violations]
+        return "\n".join(lines)
+
+    @classmethod
+    def from_violations(cls, violations: list[CaseError], *, source: str | None = None) -> CaseError:
+        """One error reporting all ``violations`` (at least one)."""
+        first = violations[0]
+        return cls(first.key, first.value, first.rule, source=source, violations=list(violations))
 
 
 class SimulationError(PowderstreamError):

@@ -1,0 +1,266 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""``powderstream check``: tree summary, regime analysis and cost estimate of a case.
+
+The cost estimate is an order-of-magnitude guide for planning a run, not a prediction:
+
+* particles in flight = number rate x mean flight time; the number rate is mdot / m_mean with
+  m_mean the number-mean particle mass of the size distribution; the flight time is the path
+  from the outlet to the end of the domain (z_max, or the substrate) along the jet axis,
+  z_end / cos(alpha), at the mass-weighted mean outlet speed of the outlet BC (straight,
+  constant-speed flight: drag and gravity change it by a few per cent over ~20 mm);
+* DEM critical step dt_c = r_min sqrt(rho_p / E) (P-wave estimate, DESIGN section 3), chosen
+  step = dem.timestep_fraction x dt_c; with multi-rate stepping free particles take
+  dem.flight_step;
+* CFD cells of the grid rule below, CFD step dt_f = min(courant dx_min / U_max, max_timestep)
+  with U_max the largest mean outlet speed (carrier jets, shielding gas).
+
+Grid: ``powderstream.cfd.Grid.from_case`` (the CFD layer's builder); if that layer cannot be
+imported (no compiled core), the same rule is counted here: uniform cells of ``spacing``, or for
+``"graded"`` cells of ``spacing`` over |x|, |y| <= R_o + d_o + 2 spacing (annular: R_o + 2 gap +
+2 spacing) and z_min <= z <= H_f + 6 mm, growing by ``growth`` per cell up to ``coarse_spacing``
+outside.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+__all__ = ["number_mean_mass", "graded_cells", "grid_cells", "cost_estimate", "cost_text", "summary_tree", "check"]
+
+
+def number_mean_mass(case) -> float:
+    """Number-mean particle mass [kg] of the case's size distribution.
+
+    Uses ``powderstream.powder.SizeDistribution`` if that layer is present; else: table bins with
+    d uniform in number within each bin, so <d^3> = (b^4 - a^4) / (4 (b - a)); a mass-basis
+    fraction f_i holds f_i / m_i particles per kg. Log-normal: sigma = ln(d90/d10) / (2 z_0.9)
+    with z_0.9 = 1.28155, mu = ln d50, truncated to [d_min, d_max], integrated numerically; a
+    mass-basis law has number density proportional to the mass density / d^3.
+    """
+    try:
+        from ..powder import SizeDistribution  # the powder layer is the authority
+    except ImportError:
+        SizeDistribution = None
+    if SizeDistribution is not None:
+        return float(SizeDistribution.from_case(case).number_mean_mass())
+    return _number_mean_mass_here(case)
+
+
+def _number_mean_mass_here(case) -> float:
+    """The fallback of :func:`number_mean_mass` (no powder layer)."""
+    sd = case.powder.size_distribution
+    rho = case.powder.material.density
+    vol = math.pi / 6.0
+    if sd.kind == "table":
+        e = np.asarray(sd.edges)
+        a, b = e[:-1], e[1:]
+        m = rho * vol * (b**4 - a**4) / (4 * (b - a))  # mean particle mass of each bin [kg]
+        f = np.asarray(sd.fractions)
+        if sd.basis == "mass":
+            return float(1.0 / np.sum(f / m))
+        return float(np.sum(f * m) / np.sum(f))
+    s = math.log(sd.d90 / sd.d10) / (2 * 1.2815515655446004)
+    d = np.linspace(sd.d_min, sd.d_max, 4001)
+    pdf = np.exp(-((np.log(d) - math.log(sd.d50)) ** 2) / (2 * s * s)) / d
+    if sd.basis == "mass":
+        pdf = pdf / d**3
+    mass = rho * vol * d**3
+    return float(np.trapezoid(pdf * mass, d) / np.trapezoid(pdf, d))
+
+
+def graded_cells(lo: float, hi: float, fine_lo: float, fine_hi: float, h: float, coarse: float, growth: float) -> int:
+    """Cells on [lo, hi]: ``h`` over [fine_lo, fine_hi] (a whole number of cells, clipped to the
+    box), then on each side cells growing by ``growth`` per cell up to ``coarse`` until the side
+    is filled (the rule of ``powderstream.cfd.grid.graded_faces``)."""
+    fine_lo, fine_hi = max(lo, fine_lo), min(hi, fine_hi)
+    n = max(1, math.ceil((fine_hi - fine_lo) / h - 1e-9))
+    mid = 0.5 * (fine_lo + fine_hi)
+    a, b = mid - 0.5 * n * h, mid + 0.5 * n * h
+    if a < lo:
+        a, b = lo, min(hi, lo + n * h)
+    if b > hi:
+        a, b = max(lo, hi - n * h), hi
+    n = max(1, round((b - a) / h))
+    for length in (a - lo, hi - b):
+        if length <= 1e-12 * max(h, 1.0):
+            continue
+        s, total = h, 0.0
+        while total < length - 1e-12 * length:
+            s = min(s * growth, coarse) if growth > 1.0 else coarse
+            total += s
+            n += 1
+    return n
+
+
+def grid_cells(case) -> tuple[int, int, int]:
+    """(nx, ny, nz) of the CFD grid of the case: ``powderstream.cfd.Grid.from_case`` when the CFD
+    layer is importable, else the same rule counted here (module docstring)."""
+    try:
+        from ..cfd import Grid  # the CFD layer's grid builder is the authority
+    except ImportError:
+        Grid = None
+    if Grid is not None:
+        g = Grid.from_case(case)
+        return int(g.nx), int(g.ny), int(g.nz)
+    d, g, n = case.domain, case.domain.grid, case.nozzle
+    z_end = min(d.z_max, d.substrate.standoff) if d.substrate.enabled else d.z_max
+    h = g.spacing
+    if g.grading == "uniform":
+        nxy = max(1, round(2 * d.half_width / h))
+        return nxy, nxy, max(1, round((z_end - d.z_min) / h))
+    reach = n.ring_radius + (n.outlet_diameter if n.kind == "discrete" else 2 * n.annular_gap) + 2 * h
+    nxy = graded_cells(-d.half_width, d.half_width, -reach, reach, h, g.coarse_spacing, g.growth)
+    nz = graded_cells(d.z_min, z_end, d.z_min, n.focus_distance + 6e-3, h, g.coarse_spacing, g.growth)
+    return nxy, nxy, nz
+
+
+def cost_estimate(case, reg=None) -> dict[str, Any]:
+    """The cost figures of ``powderstream check`` (SI; see the module docstring)."""
+    from ..regime import regime as _regime
+
+    reg = reg if reg is not None else _regime(case)
+    p, n = case.powder, case.nozzle
+    m_mean = number_mean_mass(case)
+    rate = p.mass_flow / m_mean  # [1/s]
+    s = case.domain.substrate
+    z_end = min(case.domain.z_max, s.standoff) if s.enabled else case.domain.z_max
+    path = z_end / math.cos(n.jet_angle)  # [m]
+    speeds = [f.outlet_speed for f in reg.fractions]
+    u_p = (reg.mass_flow / (reg.particle_density * reg.alpha_slip)) / _outlet_area(case)
+    flight_time = path / u_p
+    in_flight = rate * flight_time
+    r_min = p.size_distribution.support[0] / 2
+    e = case.youngs_modulus_contact
+    dt_crit = r_min * math.sqrt(p.material.density / e)
+    dt_dem = case.dem.timestep_fraction * dt_crit
+    end = case.run.end_time
+    nx, ny, nz = grid_cells(case)
+    u_max = max(reg.gas_outlet_speed, n.shielding_outlet_speed, max(speeds))
+    dt_cfd = min(case.cfd.courant * case.domain.grid.spacing / u_max, case.cfd.max_timestep)
+    flight = min(case.dem.flight_step, dt_cfd)
+    return {
+        "number_mean_particle_mass": m_mean,
+        "particle_rate": rate,
+        "flight_path": path,
+        "mean_outlet_speed": u_p,
+        "mean_flight_time": flight_time,
+        "particles_in_flight": in_flight,
+        "particles_injected": rate * end,
+        "dem_critical_step": dt_crit,
+        "dem_step": dt_dem,
+        "dem_flight_step": flight if case.dem.multirate else None,
+        "dem_steps": math.ceil(end / dt_dem),
+        "dem_flight_steps": math.ceil(end / flight) if case.dem.multirate else None,
+        "cfd_grid": [nx, ny, nz],
+        "cfd_cells": nx * ny * nz,
+        "cfd_max_speed": u_max,
+        "cfd_step": dt_cfd,
+        "cfd_steps": math.ceil(end / dt_cfd),
+        "end_time": end,
+        "units": {
+            "number_mean_particle_mass": "kg", "particle_rate": "1/s", "flight_path": "m",
+            "mean_outlet_speed": "m/s", "mean_flight_time": "s", "dem_critical_step": "s",
+            "dem_step": "s", "dem_flight_step": "s", "cfd_max_speed": "m/s", "cfd_step": "s",
+            "end_time": "s",
+        },
+    }
+
+
+def _outlet_area(case) -> float:
+    from ..regime import _gas_outlet
+
+    return _gas_outlet(case)[0]
+
+
+def _mm(x: float) -> str:
+    return f"{x * 1e3:.4g} mm"
+
+
+def summary_tree(case) -> str:
+    """Short tree summary of the case (Oceananigans-style ``show``)."""
+    n, g, p, d = case.nozzle, case.gas, case.powder, case.domain
+    sd = p.size_distribution
+    lo, hi = sd.support
+    src = f" ({case.source_file})" if case.source_file is not None else " (built-in default)"
+    if n.kind == "discrete":
+        noz = (
+            f"discrete, {n.jets} jets of {_mm(n.outlet_diameter)}, H_f = {_mm(n.focus_distance)}, "
+            f"alpha = {math.degrees(n.jet_angle):.4g} deg, R_o = {_mm(n.ring_radius)}"
+        )
+    else:
+        noz = (
+            f"annular, gap {_mm(n.annular_gap)}, H_f = {_mm(n.focus_distance)}, "
+            f"alpha = {math.degrees(n.jet_angle):.4g} deg, R_o = {_mm(n.ring_radius)}"
+        )
+    shield = f"shielding {n.shielding_gas_flow * 6e4:.4g} L/min through {_mm(n.shielding_diameter)}" if n.shielding_gas_flow > 0 else "no shielding gas"
+    dist = (
+        f"table ({sd.basis} basis) {lo * 1e6:g}-{hi * 1e6:g} um, {len(sd.fractions)} fractions"
+        if sd.kind == "table"
+        else f"lognormal ({sd.basis} basis) d10/d50/d90 = {sd.d10 * 1e6:g}/{sd.d50 * 1e6:g}/{sd.d90 * 1e6:g} um, {lo * 1e6:g}-{hi * 1e6:g} um"
+    )
+    bc = p.outlet_bc
+    bcs = f"outlet BC {len(bc.fractions)} fractions ({'file ' + bc.source if bc.source else 'inline'})"
+    gv = case.head.gravity_vector
+    grav = "microgravity (g = 0)" if case.head.gravity == 0 else f"{case.head.gravity:g} m/s^2 along ({gv[0] / case.head.gravity:.3g}, {gv[1] / case.head.gravity:.3g}, {gv[2] / case.head.gravity:.3g})"
+    e_note = f", reduced E = {case.dem.reduced_youngs_modulus / 1e9:g} GPa (WARNING: softer than the material)" if case.dem.reduced_youngs_modulus is not None else ""
+    grid = d.grid
+    grading = f"uniform {_mm(grid.spacing)}" if grid.grading == "uniform" else f"graded {_mm(grid.spacing)} .. {_mm(grid.coarse_spacing)} (growth {grid.growth:g})"
+    sub = f"substrate at {_mm(d.substrate.standoff)}" if d.substrate.enabled else "no substrate"
+    rows = [
+        ("nozzle", noz + " (generic, not the COAX12 V5)" if _is_default_nozzle(case) else noz),
+        ("gas", f"{g.name}, rho = {g.density:g} kg/m^3, mu = {g.viscosity:g} Pa s at {g.temperature:g} K, {g.pressure:g} Pa; carrier {n.carrier_gas_flow * 6e4:.4g} L/min, {shield}"),
+        ("powder", f"{p.material.name}, {p.mass_flow * 6e4:.4g} g/min, rho = {p.material.density:g} kg/m^3, E = {p.material.youngs_modulus / 1e9:g} GPa; {dist}; {bcs}"),
+        ("domain", f"|x|,|y| <= {_mm(d.half_width)}, z = {_mm(d.z_min)} .. {_mm(d.z_max)}, grid {grading}, {sub}"),
+        ("head", grav if case.head.gravity == 0 else f"gravity {grav}"),
+        ("dem", f"{case.dem.contact_law}, step = {case.dem.timestep_fraction:g} x critical" + (f", multi-rate (flight step <= {case.dem.flight_step * 1e6:g} us)" if case.dem.multirate else "") + e_note),
+        ("cfd", f"Courant {case.cfd.courant:g}, step <= {case.cfd.max_timestep:g} s, PISO {case.cfd.piso_correctors} correctors"),
+        ("coupling", f"{case.coupling.mode}, drag {case.coupling.drag}, deposit {case.coupling.deposit}"),
+        ("run", f"{case.run.end_time * 1e3:g} ms on {case.run.backend}, threads {case.run.threads or 'all'}, seed {case.seed}"),
+    ]
+    lines = ["Case" + src]
+    for i, (k, v) in enumerate(rows):
+        lines.append(("└── " if i == len(rows) - 1 else "├── ") + f"{k}: {v}")
+    return "\n".join(lines)
+
+
+def _is_default_nozzle(case) -> bool:
+    from .model import NozzleSpec
+
+    return case.nozzle == NozzleSpec()
+
+
+def cost_text(c: dict[str, Any]) -> str:
+    """The cost estimate as printed by ``powderstream check``."""
+    lines = [
+        "Cost estimate (order of magnitude; see powderstream.case.cost)",
+        f"  particles: {c['particle_rate']:.4g} /s (number-mean mass {c['number_mean_particle_mass']:.3g} kg), "
+        f"{c['particles_injected']:.4g} injected in {c['end_time'] * 1e3:g} ms",
+        f"  in flight: {c['particles_in_flight']:.4g} (path {c['flight_path'] * 1e3:.3g} mm at "
+        f"{c['mean_outlet_speed']:.3g} m/s: {c['mean_flight_time'] * 1e3:.3g} ms)",
+        f"  DEM step: critical r_min sqrt(rho/E) = {c['dem_critical_step']:.3g} s, chosen {c['dem_step']:.3g} s "
+        f"-> {c['dem_steps']:,} steps",
+    ]
+    if c["dem_flight_step"] is not None:
+        lines.append(f"  DEM flight step (multi-rate): {c['dem_flight_step']:.3g} s -> {c['dem_flight_steps']:,} steps")
+    nx, ny, nz = c["cfd_grid"]
+    lines += [
+        f"  CFD grid: {nx} x {ny} x {nz} = {c['cfd_cells']:,} cells",
+        f"  CFD step: {c['cfd_step']:.3g} s (U_max = {c['cfd_max_speed']:.3g} m/s) -> {c['cfd_steps']:,} steps",
+    ]
+    return "\n".join(lines)
+
+
+def check(case, *, slip_range: tuple[float, float] = (5.0, 20.0)) -> dict[str, Any]:
+    """What ``powderstream check --json`` prints: the case (SI), the regime and the cost."""
+    from ..regime import regime as _regime
+
+    reg = _regime(case, slip_range=slip_range)
+    return {
+        "source": str(case.source_file) if case.source_file is not None else None,
+        "case": case.model_dump(mode="json"),
+        "regime": reg.to_dict(),
+        "cost": cost_estimate(case, reg),
+    }

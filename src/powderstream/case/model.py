@@ -1,0 +1,830 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""The case: pydantic v2 models, one per TOML section (DESIGN sections 2, 3, 6).
+
+Every field is declared once, here, with its unit, default, allowed range and help text (see
+:mod:`.fields`). Values are SI inside the code; the TOML file may give quantity strings. The field
+names are the code contract of ``docs/developer/contract.md`` section 1.
+
+Frame (DESIGN section 2): z is the nozzle axis, positive from the nozzle tip toward the workpiece,
+the origin is the centre of the tip face; the nozzle body is at z < 0.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Any, Literal
+
+import numpy as np
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Field,
+    PrivateAttr,
+    ValidationInfo,
+    field_validator,
+    model_validator,
+)
+
+from .fields import Dimless, Int, Q, QList
+
+__all__ = [
+    "RuleViolation",
+    "Section",
+    "RunSpec",
+    "GasSpec",
+    "HeadSpec",
+    "NozzleSpec",
+    "MaterialSpec",
+    "SizeDistributionSpec",
+    "SpeedLaw",
+    "PolarAngleLaw",
+    "AzimuthLaw",
+    "OutletFraction",
+    "OutletBCSpec",
+    "PowderSpec",
+    "SubstrateSpec",
+    "GridSpec",
+    "DomainSpec",
+    "DEMSpec",
+    "CFDSpec",
+    "CouplingSpec",
+    "OutputsSpec",
+    "Case",
+]
+
+MM = 1e-3  # [m]
+UM = 1e-6  # [m]
+
+
+class RuleViolation(ValueError):
+    """A cross-field rule broken inside a section: ``key`` is relative to that section.
+
+    A ValueError so that pydantic collects it with the section's location; the converter in
+    :mod:`.io` joins the location and ``key`` into the full key path (``powder.size_distribution
+    .fractions``) and reports ``value`` and ``rule``.
+    """
+
+    def __init__(self, key: str, value: Any, rule: str):
+        self.key, self.value, self.rule = key, value, rule
+        super().__init__(f"{key} = {value!r}: {rule}")
+
+
+class Section(BaseModel):
+    """Common configuration: unknown keys are errors, defaults are validated (quantity strings
+    parsed), assignments are validated too (``case.run.end_time = "20 ms"`` works)."""
+
+    model_config = ConfigDict(extra="forbid", validate_default=True, validate_assignment=True)
+
+    @classmethod
+    def model_validate(cls, obj: Any, **kwargs: Any):  # type: ignore[override]
+        """pydantic's ``model_validate``, with violations raised as one :class:`CaseError`."""
+        from .io import validate
+
+        return validate(cls, obj, context=kwargs.pop("context", None), **kwargs)
+
+    def __eq__(self, other: object) -> bool:
+        """Equal values (SI), whatever the file they came from (provenance is not compared)."""
+        if type(self) is not type(other):
+            return NotImplemented
+        return self.model_dump() == other.model_dump()  # type: ignore[union-attr]
+
+    __hash__ = None  # type: ignore[assignment]  (mutable)
+
+    def __setattr__(self, name: str, value: Any) -> None:
+        """Validated assignment; a bad value raises :class:`CaseError` (key: Section.field)."""
+        from pydantic import ValidationError
+
+        from .io import to_case_error
+
+        try:
+            super().__setattr__(name, value)
+        except ValidationError as exc:
+            err = to_case_error(exc, type(self), {name: value})
+            prefix = type(self).__name__
+            raise type(err).from_violations(
+                [type(err)(f"{prefix}.{v.key}", v.value, v.rule) for v in err.violations]
+            ) from None
+
+
+# ----------------------------------------------------------------------------------------- run
+class RunSpec(Section):
+    """How the run is executed (not the physics)."""
+
+    end_time: Q("s", display="ms", gt=0, le=3600, help="simulated time of the run") = "10 ms"
+    threads: Int(ge=0, le=4096, help="OpenMP threads; 0 = all cores") = 0
+    backend: Literal["native", "yade-openfoam"] = Field(
+        "native",
+        description="engine: 'native' (the C++ core of this package) or 'yade-openfoam' "
+        "(the paper's stack, DESIGN section 8)",
+    )
+
+
+# ----------------------------------------------------------------------------------------- gas
+class GasSpec(Section):
+    """The carrier and shielding gas: incompressible, laminar, constant properties (DESIGN 4)."""
+
+    name: str = Field("argon", description="gas name (for the record; properties below are used)")
+    density: Q("kg/m^3", gt=0, le=100, help="gas density rho_f (argon at 293 K, 1 atm: 1.66)") = 1.66
+    viscosity: Q("Pa*s", gt=0, le=1, help="dynamic viscosity mu_f (argon at 293 K: 2.23e-5)") = 2.23e-5
+    temperature: Q(
+        "K", gt=0, le=5000, help="gas temperature: the state at which L/min gas flows are given"
+    ) = "293.15 K"
+    pressure: Q(
+        "Pa", display="Pa", gt=0, le=1e8,
+        help="gas pressure: the state at which L/min gas flows are given",
+    ) = "101325 Pa"
+
+    @property
+    def kinematic_viscosity(self) -> float:
+        """nu_f = mu_f / rho_f [m^2/s]."""
+        return self.viscosity / self.density
+
+
+# ---------------------------------------------------------------------------------------- head
+class HeadSpec(Section):
+    """Orientation of the deposition head relative to gravity (DESIGN section 2)."""
+
+    tilt: Q(
+        "rad", display="deg", ge=0, le=math.pi,
+        help="angle between the nozzle axis +z and the direction of gravity (0 = head pointing down)",
+    ) = "0 deg"
+    tilt_azimuth: Q(
+        "rad", display="deg", ge=-2 * math.pi, le=2 * math.pi,
+        help="azimuth of the tilt in the nozzle x-y plane, from +x",
+    ) = "0 deg"
+    gravity: Q(
+        "m/s^2", ge=0, le=1000, help="magnitude of gravity g; 0 = microgravity (space DED)"
+    ) = 9.81
+
+    @property
+    def gravity_vector(self) -> np.ndarray:
+        """Gravity in the nozzle frame [m/s^2]: g (sin t cos a, sin t sin a, cos t)."""
+        t, a, g = self.tilt, self.tilt_azimuth, self.gravity
+        return np.array([g * math.sin(t) * math.cos(a), g * math.sin(t) * math.sin(a), g * math.cos(t)])
+
+
+# -------------------------------------------------------------------------------------- nozzle
+class NozzleSpec(Section):
+    """Coaxial nozzle (DESIGN section 6). The default three-jet nozzle with H_f = 12 mm is a
+    generic nozzle, NOT the Fraunhofer COAX12 V5 of the paper (whose geometry is not public)."""
+
+    kind: Literal["discrete", "annular"] = Field(
+        "discrete",
+        description="'discrete': N round jets on a ring; 'annular': one continuous annular slit. "
+        "The default (3 jets, H_f = 12 mm) is a generic nozzle, not the COAX12 V5 of the paper",
+    )
+    jets: Int(ge=1, le=64, help="number of jets (discrete nozzle)") = 3
+    focus_distance: Q(
+        "m", display="mm", gt=0, le=1.0,
+        help="focus distance H_f from the tip face to where the jet axes meet on the nozzle axis",
+    ) = "12 mm"
+    jet_angle: Q(
+        "rad", display="deg", gt=0, lt=math.pi / 2,
+        help="inclination alpha of each jet axis to the nozzle axis; 0 < alpha < 90 deg",
+    ) = "25 deg"
+    outlet_diameter: Q("m", display="mm", gt=0, le=0.1, help="bore of each discrete jet") = "1.5 mm"
+    annular_gap: Q("m", display="mm", gt=0, le=0.1, help="width of the annular slit (annular nozzle)") = "0.6 mm"
+    carrier_gas_flow: Q(
+        "m^3/s", display="L/min", gt=0, le=1.0,
+        help="carrier gas volumetric flow, total over all jets / the annulus, at the gas state",
+    ) = "4 L/min"
+    shielding_gas_flow: Q(
+        "m^3/s", display="L/min", ge=0, le=1.0,
+        help="central shielding gas volumetric flow at the gas state; 0 = no central outlet",
+    ) = "8 L/min"
+    shielding_diameter: Q("m", display="mm", gt=0, le=0.2, help="diameter of the central shielding-gas outlet") = "5 mm"
+    tip_diameter: Q("m", display="mm", gt=0, le=0.5, help="diameter of the flat tip face of the nozzle body") = "16 mm"
+    cone_half_angle: Q(
+        "rad", display="deg", gt=0, lt=math.pi / 2,
+        help="half angle of the conical body side above the tip face",
+    ) = "30 deg"
+    body_height: Q("m", display="mm", gt=0, le=1.0, help="modelled height of the nozzle body above the tip face") = "10 mm"
+
+    @property
+    def ring_radius(self) -> float:
+        """R_o = H_f tan(alpha) [m]: radius of the ring of outlet centres on the tip face."""
+        return self.focus_distance * math.tan(self.jet_angle)
+
+    @property
+    def outlet_area(self) -> float:
+        """Total powder-carrying outlet area [m^2]: N pi d_o^2/4 (discrete) or 2 pi R_o w (annular)."""
+        if self.kind == "discrete":
+            return self.jets * math.pi * self.outlet_diameter**2 / 4.0
+        return 2.0 * math.pi * self.ring_radius * self.annular_gap
+
+    @property
+    def carrier_outlet_speed(self) -> float:
+        """Mean carrier-gas speed at the powder outlets [m/s] = flow / area."""
+        return self.carrier_gas_flow / self.outlet_area
+
+    @property
+    def shielding_outlet_speed(self) -> float:
+        """Mean shielding-gas speed at the central outlet [m/s] (0 without shielding gas)."""
+        return self.shielding_gas_flow / (math.pi * self.shielding_diameter**2 / 4.0)
+
+    @model_validator(mode="after")
+    def _geometry(self) -> NozzleSpec:
+        # The outlets must lie on the flat tip face and must not overlap the central outlet:
+        # otherwise the nozzle geometry (SDF, outlet disks) is not what the user believes.
+        r_o = self.ring_radius
+        half = self.outlet_diameter / 2 if self.kind == "discrete" else self.annular_gap / 2
+        width_key = "outlet_diameter" if self.kind == "discrete" else "annular_gap"
+        if r_o + half > self.tip_diameter / 2:
+            raise RuleViolation(
+                "tip_diameter", self.tip_diameter,
+                f"the outlets (ring radius R_o = H_f tan(alpha) = {r_o * 1e3:.4g} mm plus "
+                f"{width_key}/2 = {half * 1e3:.4g} mm) must lie on the tip face: need "
+                f"tip_diameter >= {2 * (r_o + half) * 1e3:.4g} mm",
+            )
+        if self.shielding_gas_flow > 0 and self.shielding_diameter / 2 >= r_o - half:
+            raise RuleViolation(
+                "shielding_diameter", self.shielding_diameter,
+                f"the central outlet overlaps the powder outlets: need shielding_diameter/2 < "
+                f"R_o - {width_key}/2 = {(r_o - half) * 1e3:.4g} mm",
+            )
+        if self.kind == "discrete" and self.jets > 1:
+            # Neighbouring jet disks on the ring: chord 2 R_o sin(pi/N) must exceed d_o.
+            chord = 2 * r_o * math.sin(math.pi / self.jets)
+            if chord <= self.outlet_diameter:
+                raise RuleViolation(
+                    "jets", self.jets,
+                    f"neighbouring jet outlets overlap: chord 2 R_o sin(pi/N) = {chord * 1e3:.4g} mm "
+                    f"<= outlet_diameter = {self.outlet_diameter * 1e3:.4g} mm",
+                )
+        return self
+
+
+# -------------------------------------------------------------------------------------- powder
+class MaterialSpec(Section):
+    """Powder material, in measurable terms; contact stiffness is derived (DESIGN section 3)."""
+
+    name: str = Field("316L", description="material name (for the record)")
+    density: Q("kg/m^3", gt=0, le=25000, help="particle density rho_p (316L: 7980)") = 7980.0
+    youngs_modulus: Q("Pa", display="GPa", gt=0, le=2e12, help="Young's modulus E (316L: 193 GPa)") = "193 GPa"
+    poisson_ratio: Dimless(gt=-1, lt=0.5, help="Poisson ratio nu (316L: 0.3)") = 0.3
+    friction: Dimless(ge=0, le=10, help="Coulomb friction coefficient tan(phi)") = 0.3
+    restitution: Dimless(
+        gt=0, le=1, help="normal restitution coefficient (1 = perfectly elastic, the paper's)"
+    ) = 1.0
+
+
+class SizeDistributionSpec(Section):
+    """Particle size distribution: a sieve table or a truncated log-normal law (DESIGN 3).
+
+    Default: 316L sieve fractions 45-53-63-75-90-106 um with generic mass fractions (not a
+    measured powder)."""
+
+    kind: Literal["table", "lognormal"] = Field(
+        "table", description="'table': sieve fractions; 'lognormal': by d10/d50/d90 (truncated)"
+    )
+    basis: Literal["mass", "number"] = Field(
+        "mass",
+        description="whether the table fractions, or the lognormal d10/d50/d90, are by mass "
+        "(sieve and laser-diffraction data) or by number",
+    )
+    edges: QList(
+        "m", display="um", gt=0, le=0.01, min_length=2,
+        help="table: sieve edges, increasing (len = len(fractions) + 1)",
+    ) = ["45 um", "53 um", "63 um", "75 um", "90 um", "106 um"]
+    fractions: QList(
+        "", ge=0, le=1, min_length=1, help="table: fraction of each sieve interval (sum 1)"
+    ) = [0.10, 0.20, 0.30, 0.25, 0.15]
+    d10: Q("m", display="um", gt=0, le=0.01, help="lognormal: 10 % diameter (on the basis)") = "52 um"
+    d50: Q("m", display="um", gt=0, le=0.01, help="lognormal: median diameter") = "70 um"
+    d90: Q("m", display="um", gt=0, le=0.01, help="lognormal: 90 % diameter") = "95 um"
+    d_min: Q("m", display="um", gt=0, le=0.01, help="lognormal: lower truncation diameter") = "45 um"
+    d_max: Q("m", display="um", gt=0, le=0.01, help="lognormal: upper truncation diameter") = "106 um"
+
+    @property
+    def support(self) -> tuple[float, float]:
+        """Smallest and largest diameter that can occur [m]."""
+        if self.kind == "table":
+            return self.edges[0], self.edges[-1]
+        return self.d_min, self.d_max
+
+    @model_validator(mode="after")
+    def _rules(self) -> SizeDistributionSpec:
+        if self.kind == "table":
+            e, f = self.edges, self.fractions
+            if any(b <= a for a, b in zip(e, e[1:])):
+                raise RuleViolation("edges", e, "sieve edges must be strictly increasing")
+            if len(f) != len(e) - 1:
+                raise RuleViolation(
+                    "fractions", f,
+                    f"need one fraction per sieve interval: {len(e) - 1} for {len(e)} edges, got {len(f)}",
+                )
+            total = math.fsum(f)
+            if abs(total - 1.0) > 1e-9:
+                raise RuleViolation(
+                    "fractions", f, f"fractions must sum to 1 (within 1e-9); they sum to {total:.12g}"
+                )
+        else:
+            if not self.d10 < self.d50 < self.d90:
+                raise RuleViolation(
+                    "d50", self.d50,
+                    f"need d10 < d50 < d90; got {self.d10 / UM:g}, {self.d50 / UM:g}, {self.d90 / UM:g} um",
+                )
+            if not self.d_min < self.d50 < self.d_max:
+                raise RuleViolation(
+                    "d_min", self.d_min,
+                    f"need d_min < d50 < d_max; got {self.d_min / UM:g}, {self.d50 / UM:g}, {self.d_max / UM:g} um",
+                )
+        return self
+
+
+
+class SpeedLaw(Section):
+    """Distribution of the particle speed at the outlet, for one size fraction."""
+
+    law: Literal["normal", "lognormal"] = Field(
+        "normal", description="'normal' (truncated at 0) or 'lognormal' with the given mean and std"
+    )
+    mean: Q("m/s", gt=0, le=1000, help="mean speed") = 8.0
+    std: Q("m/s", ge=0, le=1000, help="standard deviation of the speed") = 0.8
+
+
+class PolarAngleLaw(Section):
+    """Distribution of the angle between the particle velocity and the outlet axis."""
+
+    law: Literal["folded_normal", "uniform_cone"] = Field(
+        "folded_normal",
+        description="'folded_normal': |N(0, sigma)|; 'uniform_cone': directions uniform over the "
+        "solid angle of a cone of half angle max",
+    )
+    sigma: Q(
+        "rad", display="deg", gt=0, lt=math.pi / 2, help="folded_normal: standard deviation",
+        optional=True,
+    ) = None
+    max: Q("rad", display="deg", gt=0, lt=math.pi / 2, help="uniform_cone: cone half angle", optional=True) = None
+
+    @model_validator(mode="after")
+    def _params(self) -> PolarAngleLaw:
+        need = "sigma" if self.law == "folded_normal" else "max"
+        other = "max" if need == "sigma" else "sigma"
+        if getattr(self, need) is None:
+            raise RuleViolation(need, None, f"law '{self.law}' needs '{need}' (an angle, e.g. '1.5 deg')")
+        if getattr(self, other) is not None:
+            raise RuleViolation(
+                other, getattr(self, other), f"law '{self.law}' takes '{need}', not '{other}'"
+            )
+        return self
+
+
+class AzimuthLaw(Section):
+    """Distribution of the azimuth of the velocity around the outlet axis."""
+
+    law: Literal["uniform", "von_mises"] = Field(
+        "uniform", description="'uniform' on [0, 2 pi) or 'von_mises'(mean, kappa)"
+    )
+    mean: Q("rad", display="deg", ge=-2 * math.pi, le=2 * math.pi, help="von_mises: mean azimuth", optional=True) = None
+    kappa: Dimless(ge=0, le=1e6, help="von_mises: concentration (0 = uniform)", optional=True) = None
+
+    @model_validator(mode="after")
+    def _params(self) -> AzimuthLaw:
+        if self.law == "von_mises":
+            for k in ("mean", "kappa"):
+                if getattr(self, k) is None:
+                    raise RuleViolation(k, None, f"law 'von_mises' needs '{k}'")
+        else:
+            for k in ("mean", "kappa"):
+                if getattr(self, k) is not None:
+                    raise RuleViolation(k, getattr(self, k), "law 'uniform' takes no parameters")
+        return self
+
+
+class OutletFraction(Section):
+    """Outlet boundary condition of the particles with d_min <= d < d_max (DESIGN section 3)."""
+
+    d_min: Q("m", display="um", ge=0, le=0.01, help="smallest diameter of the fraction") = "45 um"
+    d_max: Q("m", display="um", gt=0, le=0.01, help="largest diameter of the fraction") = "53 um"
+    speed: SpeedLaw = Field(default_factory=SpeedLaw, description="speed distribution")
+    polar_angle: PolarAngleLaw = Field(
+        default_factory=lambda: PolarAngleLaw(law="folded_normal", sigma="1.5 deg"),
+        description="polar angle to the outlet axis (default folded normal, sigma 1.5 deg)",
+    )
+    azimuth: AzimuthLaw = Field(default_factory=AzimuthLaw, description="azimuth around the axis")
+
+    @model_validator(mode="after")
+    def _order(self) -> OutletFraction:
+        if not self.d_min < self.d_max:
+            raise RuleViolation("d_max", self.d_max, f"need d_min < d_max (d_min = {self.d_min / UM:g} um)")
+        return self
+
+
+def _generic_fraction(lo_um: float, hi_um: float, mean: float, std: float) -> OutletFraction:
+    return OutletFraction(
+        d_min=f"{lo_um:g} um", d_max=f"{hi_um:g} um", speed=SpeedLaw(law="normal", mean=mean, std=std)
+    )
+
+
+def _default_fractions() -> list[OutletFraction]:
+    # Generic, NOT measured: plausible DED values (particles slower than the ~12.6 m/s carrier gas
+    # of the default jets, small particles faster than large ones); polar angle |N(0, 1.5 deg)|,
+    # azimuth uniform. Replace with `powderstream bc` output from camera images.
+    return [
+        _generic_fraction(45, 53, 8.0, 0.8),
+        _generic_fraction(53, 63, 7.7, 0.8),
+        _generic_fraction(63, 75, 7.3, 0.7),
+        _generic_fraction(75, 90, 6.9, 0.7),
+        _generic_fraction(90, 106, 6.5, 0.7),
+    ]
+
+
+class OutletBCSpec(Section):
+    """Outlet boundary condition: one entry per size fraction. In a case file it is either an
+    inline table (``[[powder.outlet_bc.fractions]]``) or a file name (relative to the case file)
+    of a TOML file with ``[[fractions]]`` tables of the same form. The default values are generic
+    (plausible for DED), not measured."""
+
+    fractions: list[OutletFraction] = Field(
+        default_factory=_default_fractions,
+        min_length=1,
+        description="per size fraction: d_min, d_max, speed, polar_angle, azimuth (default: "
+        "generic, not measured: 45-53 um 8.0+-0.8 m/s ... 90-106 um 6.5+-0.7 m/s, polar angle "
+        "folded normal sigma 1.5 deg, azimuth uniform)",
+    )
+    _source: str | None = PrivateAttr(None)
+    _loaded: dict | None = PrivateAttr(None)  # the values read from the file, to detect edits
+
+    @property
+    def source(self) -> str | None:
+        """The file name this BC was read from, as written in the case (None if inline)."""
+        return self._source
+
+    def unchanged_since_load(self) -> bool:
+        """True if the values still are those read from ``source`` (a written case then refers
+        to the file; after an in-code edit it writes the BC inline instead)."""
+        return self._loaded is not None and self.model_dump() == self._loaded
+
+    @model_validator(mode="after")
+    def _contiguous(self) -> OutletBCSpec:
+        f = sorted(self.fractions, key=lambda x: x.d_min)
+        for i, (a, b) in enumerate(zip(f, f[1:])):
+            tol = 1e-9 * b.d_min
+            if b.d_min < a.d_max - tol:
+                raise RuleViolation(
+                    f"fractions[{i + 1}].d_min", b.d_min,
+                    f"size fractions overlap ({a.d_min / UM:g}-{a.d_max / UM:g} um and "
+                    f"{b.d_min / UM:g}-{b.d_max / UM:g} um): a diameter must belong to one fraction",
+                )
+            if b.d_min > a.d_max + tol:
+                raise RuleViolation(
+                    f"fractions[{i + 1}].d_min", b.d_min,
+                    f"gap between size fractions: {a.d_max / UM:g} to {b.d_min / UM:g} um has no "
+                    "boundary condition",
+                )
+        return self
+
+    def fraction_of(self, diameter: float) -> int:
+        """Index (in ``fractions``) of the fraction holding ``diameter`` [m]; -1 if none."""
+        for i, fr in enumerate(self.fractions):
+            if fr.d_min <= diameter < fr.d_max:
+                return i
+        # The largest diameter of the support belongs to the top fraction.
+        top = max(range(len(self.fractions)), key=lambda i: self.fractions[i].d_max)
+        if diameter == self.fractions[top].d_max:
+            return top
+        return -1
+
+
+def load_outlet_bc(path: str | Path, *, key: str = "outlet_bc") -> OutletBCSpec:
+    """Read an outlet-BC TOML file (``[[fractions]]`` tables); errors are :class:`CaseError`
+    naming the file and the key inside it."""
+    from .io import read_toml, validate
+
+    path = Path(path)
+    raw = read_toml(path, key=key)
+    bc = validate(OutletBCSpec, raw, source=str(path))
+    bc._source = str(path)
+    bc._loaded = bc.model_dump()
+    return bc
+
+
+class PowderSpec(Section):
+    """The powder: feed rate, material, size distribution and outlet boundary condition."""
+
+    mass_flow: Q(
+        "kg/s", display="g/min", gt=0, le=1.0, help="powder mass flow, total over all outlets"
+    ) = "20 g/min"
+    material: MaterialSpec = Field(default_factory=MaterialSpec, description="powder material")
+    size_distribution: SizeDistributionSpec = Field(
+        default_factory=SizeDistributionSpec, description="particle size distribution"
+    )
+    outlet_bc: OutletBCSpec = Field(
+        default_factory=OutletBCSpec,
+        description="outlet boundary condition per size fraction: an inline table, or a file name "
+        "(relative to the case file) of a TOML file with [[fractions]]",
+    )
+
+    @field_validator("outlet_bc", mode="before")
+    @classmethod
+    def _bc_file(cls, value: Any, info: ValidationInfo) -> Any:
+        if not isinstance(value, (str, Path)):
+            return value
+        base = Path((info.context or {}).get("source_dir") or ".")
+        path = Path(value)
+        full = path if path.is_absolute() else base / path
+        from ..errors import CaseError
+
+        try:
+            bc = load_outlet_bc(full, key="powder.outlet_bc")
+        except CaseError as exc:
+            inner = "; ".join(
+                (v.rule if v.key == "powder.outlet_bc" else f"{v.key} = {v.value!r}: {v.rule}")
+                for v in exc.violations
+            )
+            raise RuleViolation("", str(value), f"outlet BC file {str(full)!r}: {inner}") from None
+        bc._source = str(value)
+        return bc
+
+
+# -------------------------------------------------------------------------------------- domain
+class SubstrateSpec(Section):
+    """Optional flat substrate (workpiece) normal to the nozzle axis."""
+
+    enabled: bool = Field(False, description="whether a substrate plane closes the domain")
+    standoff: Q(
+        "m", display="mm", gt=0, le=1.0, help="distance of the substrate from the tip face (0 < s <= z_max)"
+    ) = "16 mm"
+
+
+class GridSpec(Section):
+    """CFD grid: Cartesian, uniform or graded per axis (DESIGN section 4)."""
+
+    spacing: Q("m", display="mm", gt=0, le=0.1, help="finest cell size (at the jets and the axis)") = "0.25 mm"
+    grading: Literal["uniform", "graded"] = Field(
+        "uniform",
+        description="'uniform': spacing everywhere; 'graded': spacing in the jet/axis region, "
+        "growing by at most 'growth' per cell up to coarse_spacing outside",
+    )
+    coarse_spacing: Q("m", display="mm", gt=0, le=0.1, help="graded: largest cell size") = "0.75 mm"
+    growth: Dimless(ge=1, le=2, help="graded: largest ratio of neighbouring cell sizes") = 1.1
+
+    @model_validator(mode="after")
+    def _sizes(self) -> GridSpec:
+        if self.coarse_spacing < self.spacing:
+            raise RuleViolation(
+                "coarse_spacing", self.coarse_spacing,
+                f"must be >= spacing = {self.spacing / MM:g} mm",
+            )
+        return self
+
+
+class DomainSpec(Section):
+    """The box simulated: |x|, |y| <= half_width, z_min <= z <= z_max (z from the tip face)."""
+
+    half_width: Q("m", display="mm", gt=0, le=1.0, help="half width of the box in x and y") = "9 mm"
+    z_min: Q("m", display="mm", ge=-1.0, le=0, help="lower z of the box (<= 0: above the tip face)") = "-6 mm"
+    z_max: Q("m", display="mm", gt=0, le=1.0, help="upper z of the box (toward the workpiece)") = "20 mm"
+    substrate: SubstrateSpec = Field(default_factory=SubstrateSpec, description="optional substrate")
+    grid: GridSpec = Field(default_factory=GridSpec, description="CFD grid")
+
+    @model_validator(mode="after")
+    def _grid_fits(self) -> DomainSpec:
+        if self.grid.spacing * 2 > self.half_width:
+            raise RuleViolation(
+                "grid.spacing", self.grid.spacing,
+                f"need at least 4 cells across the box: spacing <= half_width/2 = {self.half_width / 2 / MM:g} mm",
+            )
+        return self
+
+
+# ------------------------------------------------------------------------------------ numerics
+class DEMSpec(Section):
+    """DEM numerics (DESIGN section 3)."""
+
+    contact_law: Literal["linear", "hertz_mindlin"] = Field(
+        "linear",
+        description="'linear' (the paper's: YADE FrictPhys + Cundall-Strack) or 'hertz_mindlin'",
+    )
+    shear_stiffness_ratio: Dimless(gt=0, le=1, help="linear law: k_s / k_n (YADE's 'poisson')") = 0.25
+    timestep_fraction: Dimless(
+        gt=0, le=1, help="DEM step as a fraction of the P-wave critical step min r sqrt(rho/E)"
+    ) = 0.3
+    multirate: bool = Field(
+        True, description="large flight step for particles far from any contact (DESIGN 3)"
+    )
+    flight_step: Q("s", display="us", gt=0, le=1.0, help="upper bound of the large (flight) step") = "1 us"
+    reduced_youngs_modulus: Q(
+        "Pa", display="GPa", gt=0, le=2e12,
+        help="explicit opt-in to a softer E for the contact stiffness (logged as a warning); "
+        "unset = the material's E",
+        optional=True,
+    ) = None
+
+
+class CFDSpec(Section):
+    """Gas solver numerics (DESIGN section 4)."""
+
+    courant: Dimless(gt=0, le=1, help="Courant number of the gas time step") = 0.5
+    max_timestep: Q("s", gt=0, le=1.0, help="upper bound of the gas time step") = 1e-5
+    piso_correctors: Int(ge=1, le=10, help="PISO pressure corrector steps") = 2
+    pressure_tolerance: Dimless(gt=0, lt=1, help="relative tolerance of the pressure solve") = 1e-6
+    pressure_max_iterations: Int(ge=1, le=100000, help="iteration limit of the pressure solve") = 500
+    steady_tolerance: Dimless(gt=0, lt=1, help="steady gas state: relative change per step to stop") = 1e-5
+    steady_max_steps: Int(ge=0, le=10_000_000, help="steady gas state: step limit (0 = no steady start)") = 20000
+    reference_pressure: Q(
+        "Pa", ge=-1e7, le=1e7,
+        help="p0 of the total-pressure free boundary (gauge; kinematic p0/rho inside the solver)",
+    ) = 0.0
+
+
+class CouplingSpec(Section):
+    """Gas-particle coupling (DESIGN section 5)."""
+
+    mode: Literal["four_way", "two_way", "one_way", "ballistic"] = Field(
+        "four_way",
+        description="'four_way': drag, reaction, collisions; 'two_way': no collisions; "
+        "'one_way': no reaction on the gas; 'ballistic': no gas",
+    )
+    drag: Literal["schiller_naumann", "stokes"] = Field(
+        "schiller_naumann",
+        description="'schiller_naumann': Stokes (1 + 0.15 Re_p^0.687); 'stokes': 3 pi mu d (u_f - u_p) (paper eq. 3)",
+    )
+    deposit: Literal["cell", "trilinear"] = Field(
+        "cell",
+        description="reaction force deposit: 'cell' holding the particle (the paper's) or 'trilinear' to 8 cells",
+    )
+
+
+_Positions = QList("m", display="mm", gt=0, le=1.0, min_length=1, help="standoffs from the tip face")
+
+
+class OutputsSpec(Section):
+    """What is recorded (DESIGN section 7)."""
+
+    planes: Literal["auto"] | _Positions = Field(
+        "auto",
+        description="plane standoffs [m] where crossings are recorded; 'auto' = every 1 mm from "
+        "1 mm to H_f + 6 mm (inside the domain)",
+    )
+    map_planes: Literal["auto"] | _Positions = Field(
+        "auto",
+        description="standoffs [m] of the concentration maps; 'auto' = H_f - 4 mm, H_f, H_f + 4 mm",
+    )
+    melt_pool_radii: QList(
+        "m", display="mm", gt=0, le=0.1, min_length=1, help="radii for the catchment efficiency"
+    ) = ["0.5 mm", "1 mm", "1.5 mm"]
+    snapshot_interval: Q("s", display="ms", gt=0, le=3600, help="particle snapshot (VTK) interval") = "0.5 ms"
+    field_interval: Q("s", display="ms", gt=0, le=3600, help="gas field (VTK) interval") = "2 ms"
+    checkpoint_interval: Q("s", display="ms", gt=0, le=3600, help="checkpoint interval") = "2 ms"
+    figures: bool = Field(True, description="write PNG figures at the end of the run")
+
+    @field_validator("planes", "map_planes", mode="before")
+    @classmethod
+    def _auto_or_list(cls, value: Any) -> Any:
+        if isinstance(value, str) and value != "auto":
+            raise ValueError("must be 'auto' or a list of standoffs, e.g. ['4 mm', '12 mm']")
+        return value
+
+
+# ---------------------------------------------------------------------------------------- case
+class Case(Section):
+    """A powderstream case: everything a run needs, SI inside (DESIGN section 2).
+
+    ``Case.load(path)`` reads a TOML file, ``case.dump(path)`` / ``case.to_toml()`` write one with
+    every value visible in a readable unit, ``Case.default()`` is the built-in generic case.
+    """
+
+    seed: Int(ge=0, le=2**63 - 1, help="root seed of every random stream") = 12345
+    run: RunSpec = Field(default_factory=RunSpec, description="run control")
+    gas: GasSpec = Field(default_factory=GasSpec, description="carrier and shielding gas")
+    head: HeadSpec = Field(default_factory=HeadSpec, description="head orientation and gravity")
+    nozzle: NozzleSpec = Field(default_factory=NozzleSpec, description="coaxial nozzle geometry and gas flows")
+    powder: PowderSpec = Field(default_factory=PowderSpec, description="powder feed")
+    domain: DomainSpec = Field(default_factory=DomainSpec, description="simulated box and CFD grid")
+    dem: DEMSpec = Field(default_factory=DEMSpec, description="DEM numerics")
+    cfd: CFDSpec = Field(default_factory=CFDSpec, description="gas solver numerics")
+    coupling: CouplingSpec = Field(default_factory=CouplingSpec, description="gas-particle coupling")
+    outputs: OutputsSpec = Field(default_factory=OutputsSpec, description="recorded outputs")
+
+    _source_dir: Path | None = PrivateAttr(None)
+    _source_file: Path | None = PrivateAttr(None)
+
+    # ---- I/O (implemented in .io; here so that the API reads Case.load / case.dump)
+    @classmethod
+    def load(cls, path: str | Path) -> Case:
+        """Read and validate a TOML case file; any problem is a :class:`CaseError`."""
+        from .io import load_case
+
+        return load_case(path)
+
+    @classmethod
+    def default(cls) -> Case:
+        """The built-in generic case (three-jet nozzle, H_f = 12 mm, 316L, 20 g/min)."""
+        return cls()
+
+    def to_toml(self) -> str:
+        """The case as TOML text, every value shown with its unit and help text."""
+        from .io import case_to_toml
+
+        return case_to_toml(self)
+
+    def dump(self, path: str | Path) -> None:
+        """Write the case to ``path`` as TOML (see :meth:`to_toml`)."""
+        from .io import case_to_toml
+
+        path = Path(path)
+        path.write_text(case_to_toml(self, target_dir=path.parent), encoding="utf-8")
+
+    def revalidate(self) -> Case:
+        """A checked copy: runs every rule again, including the cross-section ones that an
+        in-code assignment to one section (``case.domain.z_max = ...``) does not re-run."""
+        from .io import validate
+
+        new = validate(Case, self.model_dump(), context={"source_dir": str(self.source_dir)})
+        new._source_dir, new._source_file = self._source_dir, self._source_file
+        new.powder.outlet_bc._source = self.powder.outlet_bc._source
+        new.powder.outlet_bc._loaded = self.powder.outlet_bc._loaded
+        return new
+
+    @property
+    def source_dir(self) -> Path:
+        """Folder of the case file (for relative paths); the working directory if none."""
+        return self._source_dir if self._source_dir is not None else Path.cwd()
+
+    @property
+    def source_file(self) -> Path | None:
+        """The case file this case was loaded from (None if built in code)."""
+        return self._source_file
+
+    # ---- derived values
+    @property
+    def youngs_modulus_contact(self) -> float:
+        """E used for contact stiffness [Pa]: the reduced one if opted in, else the material's."""
+        e = self.dem.reduced_youngs_modulus
+        return e if e is not None else self.powder.material.youngs_modulus
+
+    @property
+    def plane_positions(self) -> np.ndarray:
+        """Resolved ``outputs.planes`` [m], increasing, inside the domain (and before the substrate)."""
+        if self.outputs.planes == "auto":
+            n = int(math.floor((self.nozzle.focus_distance + 6 * MM) / MM + 1e-9))
+            z = np.arange(1, n + 1) * MM
+        else:
+            z = np.array(sorted(self.outputs.planes), dtype=float)
+        return z[z < self._z_end]
+
+    @property
+    def map_plane_positions(self) -> np.ndarray:
+        """Resolved ``outputs.map_planes`` [m]."""
+        if self.outputs.map_planes == "auto":
+            h = self.nozzle.focus_distance
+            z = np.array([h - 4 * MM, h, h + 4 * MM])
+            z = z[z > 0]
+        else:
+            z = np.array(sorted(self.outputs.map_planes), dtype=float)
+        return z[z < self._z_end]
+
+    @property
+    def _z_end(self) -> float:
+        s = self.domain.substrate
+        return min(self.domain.z_max, s.standoff) if s.enabled else self.domain.z_max
+
+    @model_validator(mode="after")
+    def _cross_rules(self) -> Case:
+        n, d = self.nozzle, self.domain
+        if not n.focus_distance < d.z_max:
+            raise RuleViolation(
+                "nozzle.focus_distance", n.focus_distance,
+                f"the focus must lie inside the domain: 0 < focus_distance < domain.z_max = {d.z_max / MM:g} mm",
+            )
+        half = n.outlet_diameter / 2 if n.kind == "discrete" else n.annular_gap / 2
+        if n.ring_radius + half >= d.half_width or n.tip_diameter / 2 >= d.half_width:
+            raise RuleViolation(
+                "domain.half_width", d.half_width,
+                f"the tip face (radius {n.tip_diameter / 2 / MM:g} mm) and the outlets (out to "
+                f"{(n.ring_radius + half) / MM:.4g} mm) must lie inside the box",
+            )
+        if d.substrate.standoff > d.z_max:
+            raise RuleViolation(
+                "domain.substrate.standoff", d.substrate.standoff,
+                f"must be inside the domain: 0 < standoff <= domain.z_max = {d.z_max / MM:g} mm",
+            )
+        lo, hi = self.powder.size_distribution.support
+        fr = self.powder.outlet_bc.fractions
+        bc_lo, bc_hi = min(f.d_min for f in fr), max(f.d_max for f in fr)
+        tol = 1e-9 * hi
+        if bc_lo > lo + tol or bc_hi < hi - tol:
+            raise RuleViolation(
+                "powder.outlet_bc", f"{bc_lo / UM:g}-{bc_hi / UM:g} um",
+                f"the outlet BC fractions must cover the size distribution's support "
+                f"{lo / UM:g}-{hi / UM:g} um",
+            )
+        e = self.dem.reduced_youngs_modulus
+        if e is not None and e > self.powder.material.youngs_modulus:
+            raise RuleViolation(
+                "dem.reduced_youngs_modulus", e,
+                f"a reduced E must not exceed the material's E = {self.powder.material.youngs_modulus / 1e9:g} GPa",
+            )
+        for key in ("planes", "map_planes"):
+            v = getattr(self.outputs, key)
+            if v != "auto":
+                bad = [z for z in v if z > d.z_max]
+                if bad:
+                    raise RuleViolation(
+                        f"outputs.{key}", bad[0],
+                        f"planes must lie inside the domain: 0 < z <= domain.z_max = {d.z_max / MM:g} mm",
+                    )
+        return self

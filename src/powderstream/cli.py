@@ -1,0 +1,180 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""The ``powderstream`` command line (typer). The Python API mirrors it:
+
+=============================  ==========================================================
+``powderstream init [PATH]``   ``powderstream.Case.default().dump(PATH)``
+``powderstream check CASE``    ``powderstream.check(powderstream.Case.load(CASE))``
+``powderstream schema``        ``powderstream.case.schema.case_schema()``
+``powderstream run CASE``      ``powderstream.simulation.run_case(case, output_dir, ...)``
+``powderstream bc ...``        ``powderstream.bc`` (the outlet-BC measurement pipeline)
+=============================  ==========================================================
+
+Every :class:`~powderstream.errors.PowderstreamError` (bad input, a failed run) is printed as one
+message on stderr and the exit status is 2, without a traceback (DESIGN section 2).
+"""
+
+from __future__ import annotations
+
+import functools
+import json
+import sys
+from pathlib import Path
+from typing import Any, Callable, Optional
+
+import typer
+
+from .errors import CaseError, PowderstreamError
+
+__all__ = ["app", "main"]
+
+app = typer.Typer(
+    name="powderstream",
+    help="Four-way coupled DEM-CFD simulation of the DED powder stream.",
+    no_args_is_help=True,
+    add_completion=False,
+    pretty_exceptions_enable=False,
+)
+
+
+def _user_errors(func: Callable[..., Any]) -> Callable[..., Any]:
+    """Turn a PowderstreamError into a message on stderr and exit status 2."""
+
+    @functools.wraps(func)
+    def wrapper(*args: Any, **kwargs: Any) -> Any:
+        try:
+            return func(*args, **kwargs)
+        except PowderstreamError as exc:
+            typer.echo(f"powderstream: error: {exc}", err=True)
+            raise typer.Exit(getattr(exc, "exit_status", 2)) from None
+
+    return wrapper
+
+
+@app.command()
+@_user_errors
+def init(
+    path: Path = typer.Argument(Path("case.toml"), help="case file to write"),
+    force: bool = typer.Option(False, "--force", help="overwrite an existing file"),
+) -> None:
+    """Write the built-in default case, every value visible with its unit."""
+    from .case import Case
+    from .case.io import case_to_toml
+
+    if path.exists() and not force:
+        raise CaseError("PATH", str(path), "file exists; use --force to overwrite it")
+    if path.exists() and not path.is_file():
+        raise CaseError("PATH", str(path), "exists and is not a file")
+    case = Case.default()
+    try:
+        path.write_text(case_to_toml(case, target_dir=path.parent), encoding="utf-8")
+    except OSError as exc:
+        raise CaseError("PATH", str(path), f"cannot be written: {exc.strerror or exc}") from None
+    typer.echo(f"wrote {path} (the generic default case; edit it, then: powderstream check {path})")
+
+
+@app.command()
+@_user_errors
+def check(
+    case: Optional[Path] = typer.Argument(None, help="case file (TOML); omitted: the built-in default case"),
+    as_json: bool = typer.Option(False, "--json", help="print the same as JSON (SI units)"),
+    slip: tuple[float, float] = typer.Option(
+        (5.0, 20.0), "--slip", help="slip speed range MIN MAX [m/s] for Re_p and St(d/u)"
+    ),
+) -> None:
+    """Validate a case; print its summary, the coupling regime and a cost estimate."""
+    from .case import Case
+    from .case.cost import check as _check
+    from .case.cost import cost_estimate, cost_text, summary_tree
+    from .regime import regime
+
+    c = Case.load(case) if case is not None else Case.default()
+    if as_json:
+        typer.echo(json.dumps(_check(c, slip_range=slip), indent=2))
+        return
+    reg = regime(c, slip_range=slip)
+    typer.echo(summary_tree(c))
+    typer.echo("")
+    typer.echo(str(reg))
+    typer.echo("")
+    typer.echo(cost_text(cost_estimate(c, reg)))
+
+
+@app.command()
+@_user_errors
+def schema() -> None:
+    """Print the JSON schema of a case file."""
+    from .case.schema import schema_text
+
+    typer.echo(schema_text(), nl=False)
+
+
+@app.command()
+@_user_errors
+def run(
+    case: Path = typer.Argument(..., help="case file (TOML)"),
+    output: Optional[Path] = typer.Option(None, "-o", "--output", help="results folder [default: <case>_out]"),
+    end_time: Optional[str] = typer.Option(None, "--end-time", help="override run.end_time, e.g. '20 ms' (plain number: s)"),
+    threads: Optional[int] = typer.Option(None, "--threads", help="override run.threads (0 = all cores)"),
+    resume: Optional[Path] = typer.Option(None, "--resume", help="resume the run in this results folder from its checkpoint"),
+    force: bool = typer.Option(False, "--force", help="overwrite an existing results folder"),
+) -> None:
+    """Run the coupled simulation of a case."""
+    from .case import Case
+    from .case.units import UnitError, parse_quantity
+
+    c = Case.load(case)
+    t_end = None
+    if end_time is not None:
+        try:
+            t_end = parse_quantity(end_time if not _is_number(end_time) else float(end_time), "s")
+        except UnitError as exc:
+            raise CaseError("--end-time", end_time, f"{exc}; need a time > 0 such as '20 ms'") from None
+        if not t_end > 0 or t_end != t_end:
+            raise CaseError("--end-time", end_time, "must be > 0 s")
+    if threads is not None and threads < 0:
+        raise CaseError("--threads", threads, "must be >= 0 (0 = all cores)")
+    if resume is not None and output is not None and resume.resolve() != output.resolve():
+        raise CaseError("--resume", str(resume), f"differs from -o {output}; give one folder")
+    out = resume or output or Path(f"{case.stem}_out")
+    try:
+        from .simulation import run_case
+    except ImportError as exc:
+        raise PowderstreamError(
+            f"the coupled run is not available in this installation "
+            f"(powderstream.simulation.run_case cannot be imported: {exc})"
+        ) from None
+    summary = run_case(c, out, end_time=t_end, threads=threads, resume=resume is not None, force=force)
+    if isinstance(summary, dict):
+        typer.echo(f"results in {out}")
+
+
+def _is_number(text: str) -> bool:
+    try:
+        float(text)
+    except ValueError:
+        return False
+    return True
+
+
+@app.command(
+    context_settings={"allow_extra_args": True, "ignore_unknown_options": True, "help_option_names": []},
+    add_help_option=False,
+)
+@_user_errors
+def bc(ctx: typer.Context) -> None:
+    """Outlet-BC measurement pipeline (two-camera images -> outlet BC file); see `bc --help`."""
+    try:
+        from .bc.cli import app as bc_app
+    except ImportError as exc:
+        raise PowderstreamError(f"the bc pipeline is not available (powderstream.bc.cli: {exc})") from None
+    # Standalone mode: the bc app prints its own usage errors and exits with its status.
+    bc_app(args=list(ctx.args), prog_name="powderstream bc")
+
+
+def main(argv: list[str] | None = None) -> None:
+    """Console entry point (``powderstream``, ``python -m powderstream``)."""
+    try:
+        app(args=argv, prog_name="powderstream")
+    except PowderstreamError as exc:  # outside a command (should not happen; kept as a net)
+        print(f"powderstream: error: {exc}", file=sys.stderr)
+        sys.exit(2)
