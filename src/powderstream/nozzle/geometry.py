@@ -1,0 +1,322 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""The coaxial nozzle: outlets, body signed-distance function and head orientation (DESIGN 6).
+
+Frame (DESIGN section 2): z is the nozzle axis, positive from the tip toward the workpiece; the
+centre of the flat tip face is the origin; the body occupies z <= 0.
+
+Discrete nozzle: N jets equally spaced in azimuth, jet i at azimuth phi_i = 2 pi i / N (jet 0 on
++x), crossing the tip face at the ring point R_o (cos phi_i, sin phi_i, 0) with R_o = H_f tan(alpha),
+each axis a_i = (-sin a cos phi_i, -sin a sin phi_i, cos a) inclined by alpha toward the nozzle axis,
+so that all axes meet at the focus (0, 0, H_f). Annular nozzle: one conical slit of width w centred
+on the same ring (the surface swept by the jet axis over all azimuths). Optional central
+shielding-gas outlet: a disk of diameter d_s at the origin, axis +z.
+
+The body (signed distance, negative in the solid): the revolved envelope of
+:func:`powderstream.nozzle.sdf.revolved_body` (flat tip face, conical side, cylinder above
+``body_height``) minus the jet bores (infinite cylinders of the outlet diameter along each jet
+axis), minus the central bore (cylinder of d_s about z, present with the shielding outlet; with no
+shielding gas the centre is closed, since a dead-end laser bore holds only stagnant gas), minus the
+annular slit. Each outlet is then a cross-section of an open channel in the body (see
+:mod:`powderstream.nozzle.outlets` for where the jet disks sit), the CFD staircase mask sees the
+open channels behind the outlets, and the DEM walls are the body surface.
+
+The default (3 jets, H_f = 12 mm, alpha = 25 deg, d_o = 1.5 mm, tip 16 mm) is a generic nozzle,
+NOT the Fraunhofer COAX12 V5 of the paper, whose geometry is not public.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from ..errors import CaseError
+from . import sdf as _sdf
+from .outlets import AnnularOutlet, DiskOutlet, Outlet
+
+__all__ = ["Nozzle", "gravity_vector"]
+
+
+def gravity_vector(tilt: float, azimuth: float = 0.0, g: float = 9.81) -> np.ndarray:
+    """Gravity (3,) [m/s^2] in the nozzle frame for a head tilted by ``tilt`` [rad].
+
+    ``tilt`` is the angle between the nozzle axis +z and the direction of gravity (0: head
+    pointing down, gravity along +z; pi/2: horizontal head; pi: pointing up), ``azimuth`` [rad]
+    the direction of the tilt in the x-y plane from +x, ``g`` [m/s^2] the magnitude (0 =
+    microgravity). g (sin t cos a, sin t sin a, cos t): spherical coordinates of the unit vector.
+    The same formula as ``case.head.gravity_vector`` (contract section 1).
+    """
+    for key, v in (("head.tilt", tilt), ("head.tilt_azimuth", azimuth), ("head.gravity", g)):
+        if not math.isfinite(v):
+            raise CaseError(key, v, "must be a finite number")
+    if not 0.0 <= tilt <= math.pi:
+        raise CaseError("head.tilt", tilt, "accepted range: 0 <= value <= pi [rad]")
+    if g < 0.0:
+        raise CaseError("head.gravity", g, "accepted range: value >= 0 [m/s^2] (0 = microgravity)")
+    st = math.sin(tilt)
+    return np.array([g * st * math.cos(azimuth), g * st * math.sin(azimuth), g * math.cos(tilt)])
+
+
+def _positive(key: str, v: float, allow_zero: bool = False) -> float:
+    v = float(v)
+    ok = math.isfinite(v) and (v >= 0.0 if allow_zero else v > 0.0)
+    if not ok:
+        raise CaseError(key, v, "accepted range: value >= 0" if allow_zero else "accepted range: value > 0")
+    return v
+
+
+class Nozzle:
+    """A discrete N-jet or annular coaxial nozzle (module docstring). All arguments SI."""
+
+    def __init__(
+        self,
+        kind: str = "discrete",
+        jets: int = 3,
+        focus_distance: float = 12e-3,
+        jet_angle: float = math.radians(25.0),
+        outlet_diameter: float = 1.5e-3,
+        annular_gap: float = 0.6e-3,
+        carrier_gas_flow: float = 4e-3 / 60.0,
+        shielding_gas_flow: float = 8e-3 / 60.0,
+        shielding_diameter: float = 5e-3,
+        tip_diameter: float = 16e-3,
+        cone_half_angle: float = math.radians(30.0),
+        body_height: float = 10e-3,
+    ):
+        if kind not in ("discrete", "annular"):
+            raise CaseError("nozzle.kind", kind, "must be 'discrete' or 'annular'")
+        if isinstance(jets, bool) or not isinstance(jets, (int, np.integer)) or jets < 1:
+            raise CaseError("nozzle.jets", jets, "must be an integer >= 1")
+        self.kind = kind
+        self.jets = int(jets)
+        self.focus_distance = _positive("nozzle.focus_distance", focus_distance)
+        self.jet_angle = float(jet_angle)
+        if not (0.0 < self.jet_angle < 0.5 * math.pi):
+            raise CaseError("nozzle.jet_angle", jet_angle, "accepted range: 0 < value < pi/2 [rad]")
+        self.outlet_diameter = _positive("nozzle.outlet_diameter", outlet_diameter)
+        self.annular_gap = _positive("nozzle.annular_gap", annular_gap)
+        self.carrier_gas_flow = _positive("nozzle.carrier_gas_flow", carrier_gas_flow)
+        self.shielding_gas_flow = _positive("nozzle.shielding_gas_flow", shielding_gas_flow, True)
+        self.shielding_diameter = _positive("nozzle.shielding_diameter", shielding_diameter)
+        self.tip_diameter = _positive("nozzle.tip_diameter", tip_diameter)
+        self.cone_half_angle = float(cone_half_angle)
+        if not (0.0 <= self.cone_half_angle < 0.5 * math.pi):
+            raise CaseError(
+                "nozzle.cone_half_angle", cone_half_angle, "accepted range: 0 <= value < pi/2 [rad]"
+            )
+        self.body_height = _positive("nozzle.body_height", body_height)
+        self._check_fit()
+        self.outlets: list[Outlet] = self._build_outlets()
+
+    # ------------------------------------------------------------------ construction
+    @classmethod
+    def from_case(cls, case: Any) -> Nozzle:
+        """The nozzle of ``case.nozzle`` (contract section 1 field names)."""
+        n = case.nozzle
+        return cls(
+            kind=n.kind,
+            jets=n.jets,
+            focus_distance=n.focus_distance,
+            jet_angle=n.jet_angle,
+            outlet_diameter=n.outlet_diameter,
+            annular_gap=n.annular_gap,
+            carrier_gas_flow=n.carrier_gas_flow,
+            shielding_gas_flow=n.shielding_gas_flow,
+            shielding_diameter=n.shielding_diameter,
+            tip_diameter=n.tip_diameter,
+            cone_half_angle=n.cone_half_angle,
+            body_height=n.body_height,
+        )
+
+    @property
+    def ring_radius(self) -> float:
+        """R_o = H_f tan(alpha) [m]."""
+        return self.focus_distance * math.tan(self.jet_angle)
+
+    @property
+    def has_shielding(self) -> bool:
+        return self.shielding_gas_flow > 0.0
+
+    @property
+    def focus(self) -> np.ndarray:
+        """(0, 0, H_f) [m], where the jet axes meet."""
+        return np.array([0.0, 0.0, self.focus_distance])
+
+    @property
+    def top_radius(self) -> float:
+        """Radius of the body at ``body_height`` [m]."""
+        return 0.5 * self.tip_diameter + self.body_height * math.tan(self.cone_half_angle)
+
+    def _half_width(self) -> tuple[float, str]:
+        if self.kind == "discrete":
+            return 0.5 * self.outlet_diameter, "nozzle.outlet_diameter"
+        return 0.5 * self.annular_gap, "nozzle.annular_gap"
+
+    def _check_fit(self) -> None:
+        """The channels must be holes inside the body: checked in the meridian plane, where a bore
+        (or the slit) of half width h along a line inclined by alpha spans rho = R_o + t tan(a)
+        +- h / cos(a) at the height t above the tip face. Both bounds are linear in t, as is the
+        body radius, so checking t = 0 and t = body_height covers the whole body."""
+        h, key = self._half_width()
+        ta, ca = math.tan(self.jet_angle), math.cos(self.jet_angle)
+        r_o, r_tip = self.ring_radius, 0.5 * self.tip_diameter
+        for t, r_body in ((0.0, r_tip), (self.body_height, self.top_radius)):
+            outer = r_o + t * ta + h / ca
+            if outer >= r_body:
+                raise CaseError(
+                    "nozzle.tip_diameter" if t == 0.0 else "nozzle.cone_half_angle",
+                    self.tip_diameter if t == 0.0 else self.cone_half_angle,
+                    f"the {'jet bore' if self.kind == 'discrete' else 'annular slit'} (ring radius "
+                    f"R_o = H_f tan(alpha) = {r_o * 1e3:.4g} mm, {key.split('.')[1]}) reaches "
+                    f"rho = {outer * 1e3:.4g} mm at {t * 1e3:.4g} mm above the tip, outside the "
+                    f"body radius {r_body * 1e3:.4g} mm there: the channel must stay inside the body",
+                )
+        inner = r_o - h / ca
+        r_c = 0.5 * self.shielding_diameter if self.has_shielding else 0.0
+        if inner <= r_c:
+            raise CaseError(
+                "nozzle.shielding_diameter" if self.has_shielding else key,
+                self.shielding_diameter if self.has_shielding else 2 * h,
+                f"the powder channel's inner edge on the tip face (rho = R_o - {key.split('.')[1]}"
+                f"/(2 cos alpha) = {inner * 1e3:.4g} mm) must lie outside the central bore "
+                f"(radius {r_c * 1e3:.4g} mm)",
+            )
+        if self.has_shielding and r_c >= r_tip:
+            raise CaseError("nozzle.shielding_diameter", self.shielding_diameter, "must be < tip_diameter")
+        if self.kind == "discrete" and self.jets > 1:
+            # The exit holes are ellipses of semi-major axis h / cos(alpha) (radial); bounding them
+            # by circles, neighbouring holes are apart if the chord exceeds twice that.
+            chord = 2.0 * r_o * math.sin(math.pi / self.jets)
+            if chord <= 2.0 * h / ca:
+                raise CaseError(
+                    "nozzle.jets",
+                    self.jets,
+                    f"neighbouring jet bores overlap on the tip face: chord 2 R_o sin(pi/N) = "
+                    f"{chord * 1e3:.4g} mm <= d_o / cos(alpha) = {2 * h / ca * 1e3:.4g} mm",
+                )
+
+    def _build_outlets(self) -> list[Outlet]:
+        out: list[Outlet] = []
+        sa, ca = math.sin(self.jet_angle), math.cos(self.jet_angle)
+        r_o = self.ring_radius
+        if self.kind == "discrete":
+            recess = 0.5 * self.outlet_diameter * math.tan(self.jet_angle)  # [m] along the axis
+            for i in range(self.jets):
+                phi = 2.0 * math.pi * i / self.jets
+                radial = np.array([math.cos(phi), math.sin(phi), 0.0])
+                ring = r_o * radial
+                axis = np.array([-sa * radial[0], -sa * radial[1], ca])
+                out.append(
+                    DiskOutlet(
+                        name=f"jet{i}",
+                        kind="jet",
+                        centre=ring - recess * axis,
+                        axis=axis,
+                        diameter=self.outlet_diameter,
+                        volumetric_flow=self.carrier_gas_flow / self.jets,
+                        carries_powder=True,
+                        radial=radial,
+                        ring_point=ring,
+                        azimuth=phi,
+                    )
+                )
+        else:
+            out.append(AnnularOutlet(r_o, self.jet_angle, self.annular_gap, self.carrier_gas_flow))
+        if self.has_shielding:
+            out.append(
+                DiskOutlet(
+                    name="shielding",
+                    kind="shielding",
+                    centre=np.zeros(3),
+                    axis=np.array([0.0, 0.0, 1.0]),
+                    diameter=self.shielding_diameter,
+                    volumetric_flow=self.shielding_gas_flow,
+                    carries_powder=False,
+                )
+            )
+        return out
+
+    @property
+    def powder_outlets(self) -> list[Outlet]:
+        """The outlets that carry powder (the jets, or the annulus), in ``outlets`` order."""
+        return [o for o in self.outlets if o.carries_powder]
+
+    # ------------------------------------------------------------------ signed distance
+    def signed_distance(self, points: np.ndarray) -> np.ndarray:
+        """SDF of the body [m] at points (N, 3): negative in the solid, exact inside and a lower
+        bound of the distance in the gas (see :mod:`powderstream.nozzle.sdf`)."""
+        p = np.asarray(points, dtype=float).reshape(-1, 3)
+        body = _sdf.revolved_body(p, 0.5 * self.tip_diameter, self.cone_half_angle, self.body_height)
+        holes = []
+        if self.kind == "discrete":
+            for o in self.outlets:
+                if o.kind == "jet":
+                    holes.append(_sdf.cylinder(p, o.centre, o.axis, o.radius))
+        else:
+            holes.append(_sdf.conical_slab(p, self.ring_radius, self.jet_angle, self.annular_gap))
+        if self.has_shielding:
+            holes.append(_sdf.cylinder(p, np.zeros(3), np.array([0.0, 0.0, 1.0]), 0.5 * self.shielding_diameter))
+        return _sdf.difference(body, *holes)
+
+    def surface_normal(self, points: np.ndarray, h: float = 1e-8) -> np.ndarray:
+        """Unit gradient of the SDF (N, 3) at ``points``: the outward wall normal for a DEM
+        contact (a sphere of radius r at p touches the wall if sdf(p) < r; its contact normal
+        is this vector). Central differences with step ``h`` [m] (6 SDF evaluations): the SDF is
+        piecewise smooth with curvature radii >= the smallest bore radius (~1e-4 m and up), so
+        the truncation error is O((h / R)^2) ~ 1e-8 and round-off O(eps |p| / h) ~ 1e-10; at an
+        edge of the body (where the gradient jumps) it returns the normalised average of the two
+        sides, which is the right contact direction for a sphere touching the edge only within
+        h of the edge."""
+        p = np.asarray(points, dtype=float).reshape(-1, 3)
+        grad = np.empty_like(p)
+        for k in range(3):
+            dp = np.zeros(3)
+            dp[k] = h
+            grad[:, k] = (self.signed_distance(p + dp) - self.signed_distance(p - dp)) / (2.0 * h)
+        norm = np.linalg.norm(grad, axis=1, keepdims=True)
+        return grad / np.where(norm > 0.0, norm, 1.0)
+
+    def sample_sdf(self, x: np.ndarray, y: np.ndarray, z: np.ndarray) -> np.ndarray:
+        """SDF [m] on the tensor grid of node coordinates x (nx,), y (ny,), z (nz,): an (nx, ny, nz)
+        C-contiguous float64 array, value [i, j, k] at (x[i], y[j], z[k]). Evaluated one x-slice
+        at a time to bound the memory."""
+        x, y, z = (np.asarray(a, dtype=float).ravel() for a in (x, y, z))
+        out = np.empty((x.size, y.size, z.size))
+        yy, zz = np.meshgrid(y, z, indexing="ij")
+        yz = np.stack([yy.ravel(), zz.ravel()], axis=1)
+        pts = np.empty((yz.shape[0], 3))
+        pts[:, 1:] = yz
+        for i, xi in enumerate(x):
+            pts[:, 0] = xi
+            out[i] = self.signed_distance(pts).reshape(y.size, z.size)
+        return out
+
+    def is_solid(self, points: np.ndarray) -> np.ndarray:
+        """Bool (N,): inside the body (SDF < 0), the CFD staircase rule for cell centres."""
+        return self.signed_distance(points) < 0.0
+
+    # ------------------------------------------------------------------ summary
+    def to_dict(self) -> dict:
+        """JSON-ready summary (SI units; for ``powderstream check --json`` and summary.json)."""
+        return {
+            "kind": self.kind,
+            "jets": self.jets if self.kind == "discrete" else None,
+            "focus_distance_m": self.focus_distance,
+            "jet_angle_rad": self.jet_angle,
+            "ring_radius_m": self.ring_radius,
+            "generic_not_coax12_v5": True,
+            "outlets": [o.to_dict() for o in self.outlets],
+        }
+
+    def __repr__(self) -> str:
+        head = (
+            f"Nozzle ({self.kind}{f', {self.jets} jets' if self.kind == 'discrete' else ''}; "
+            f"generic, not the COAX12 V5)\n"
+            f"├── focus H_f = {self.focus_distance * 1e3:.4g} mm, jet angle = "
+            f"{math.degrees(self.jet_angle):.4g} deg, ring R_o = {self.ring_radius * 1e3:.4g} mm\n"
+            f"├── body: tip {self.tip_diameter * 1e3:.4g} mm, cone {math.degrees(self.cone_half_angle):.4g}"
+            f" deg, height {self.body_height * 1e3:.4g} mm\n"
+        )
+        lines = [f"{'└──' if i == len(self.outlets) - 1 else '├──'} {o!r}" for i, o in enumerate(self.outlets)]
+        return head + "\n".join(lines)
