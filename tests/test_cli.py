@@ -70,6 +70,9 @@ def test_check_json(tmp_path):
         ("[powder.size_distribution]\nfractions = [0.5, 0.5, 0.5, 0.5, 0.5]", ["fractions", "sum to 1"]),
         ('[nozzle]\njet_angle = "100 deg"', ["nozzle.jet_angle", "100 deg", "90 deg"]),
         ("[powder\n", ["not a valid TOML file"]),
+        # passes the case model's tip-face rule (12.69 mm) but the inclined bore's elliptic exit
+        # hole (R_o + (d/2)/cos(alpha) = 6.42 mm) leaves the body: caught when the nozzle is built
+        ('[nozzle]\ntip_diameter = "12.75 mm"', ["nozzle.tip_diameter", "channel must stay inside"]),
     ],
 )
 def test_check_bad_input_exit_2(tmp_path, text, words):

@@ -88,6 +88,9 @@ def check(
     from .regime import regime
 
     c = Case.load(case) if case is not None else Case.default()
+    from .nozzle import Nozzle
+
+    Nozzle.from_case(c)  # geometric rules of the nozzle (CaseError -> exit 2), see case.cost.check
     if as_json:
         typer.echo(json.dumps(_check(c, slip_range=slip), indent=2))
         return

@@ -255,8 +255,13 @@ def cost_text(c: dict[str, Any]) -> str:
 
 def check(case, *, slip_range: tuple[float, float] = (5.0, 20.0)) -> dict[str, Any]:
     """What ``powderstream check --json`` prints: the case (SI), the regime and the cost."""
+    from ..nozzle import Nozzle
     from ..regime import regime as _regime
 
+    # Building the nozzle runs the geometric rules the case model cannot see on its own (the
+    # elliptic exit holes of inclined jets inside the tip face, bores inside the cone side):
+    # a violation is a CaseError here, so `check` exits 2 instead of the run failing later.
+    Nozzle.from_case(case)
     reg = _regime(case, slip_range=slip_range)
     return {
         "source": str(case.source_file) if case.source_file is not None else None,
