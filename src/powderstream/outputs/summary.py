@@ -1,0 +1,104 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""``summary.json``: every figure of a run with its unit (DESIGN section 7, contract section 4).
+
+A figure is ``{"value": v, "unit": "mm"}`` where v is a number, a list of numbers (one per plane,
+fraction, radius, ...) or null (NaN, inf: not defined, e.g. too few crossings). Values are
+converted from SI (the code's units) to the display unit named by :func:`quantity` once, here.
+Everything else (strings, counts in plain integers, nested groups) is plain JSON. numpy scalars
+and arrays are converted; the file is written atomically (temporary file + rename).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from powderstream.errors import PowderstreamError
+
+__all__ = ["quantity", "to_jsonable", "write_summary", "read_summary", "UNIT_SCALE", "SummaryError"]
+
+#: Display unit -> factor from the SI value (value_display = factor x value_SI).
+UNIT_SCALE: dict[str, float] = {
+    "1": 1.0, "": 1.0, "%": 100.0,
+    "m": 1.0, "mm": 1e3, "um": 1e6,
+    "s": 1.0, "ms": 1e3, "us": 1e6,
+    "m/s": 1.0, "m/s^2": 1.0,
+    "kg": 1.0, "g": 1e3, "mg": 1e6, "ug": 1e9,
+    "kg/s": 1.0, "g/min": 6e4, "g/s": 1e3,
+    "kg/m^3": 1.0, "g/cm^3": 1e-3,
+    "kg/(m^2 s)": 1.0, "kg/m": 1.0,
+    "rad": 1.0, "deg": 180.0 / math.pi,
+    "Pa": 1.0, "Pa*s": 1.0, "K": 1.0,
+    "N*s": 1.0,  # impulse (coupling momentum bookkeeping)
+}
+
+
+class SummaryError(PowderstreamError):
+    """A summary value that cannot be written (unknown unit, unserialisable object, unwritable file)."""
+
+
+def quantity(value_si: Any, unit: str) -> dict:
+    """``{"value": value in `unit`, "unit": unit}`` from an SI value (number or array)."""
+    if unit not in UNIT_SCALE:
+        raise SummaryError(f"summary unit {unit!r}: unknown; accepted {sorted(UNIT_SCALE)}")
+    f = UNIT_SCALE[unit]
+    if isinstance(value_si, (list, tuple, np.ndarray)):
+        raw = np.asarray(value_si)
+        if raw.dtype.kind in "iub" and f == 1.0:  # counts stay integers
+            return {"value": to_jsonable(raw), "unit": unit}
+        arr = np.asarray(value_si, dtype=float) * f
+        return {"value": to_jsonable(arr), "unit": unit}
+    if value_si is None:
+        return {"value": None, "unit": unit}
+    if isinstance(value_si, (int, np.integer)) and f == 1.0:
+        return {"value": int(value_si), "unit": unit}
+    return {"value": to_jsonable(float(value_si) * f), "unit": unit}
+
+
+def to_jsonable(obj: Any) -> Any:
+    """Plain-JSON form: numpy types -> Python, NaN/inf -> None, tuples -> lists, Paths -> str."""
+    if obj is None or isinstance(obj, (bool, str)):
+        return obj
+    if isinstance(obj, np.bool_):
+        return bool(obj)
+    if isinstance(obj, (int, np.integer)):
+        return int(obj)
+    if isinstance(obj, (float, np.floating)):
+        v = float(obj)
+        return v if math.isfinite(v) else None
+    if isinstance(obj, np.ndarray):
+        return [to_jsonable(v) for v in obj.tolist()] if obj.ndim else to_jsonable(obj.item())
+    if isinstance(obj, dict):
+        return {str(k): to_jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [to_jsonable(v) for v in obj]
+    if isinstance(obj, os.PathLike):
+        return os.fspath(obj)
+    raise SummaryError(f"summary value of type {type(obj).__name__}: cannot be written as JSON ({obj!r:.80})")
+
+
+def write_summary(path: str | os.PathLike, data: dict) -> Path:
+    """Write ``data`` as JSON to ``path`` (NaN -> null, numpy converted, sorted keys off, indent 2)."""
+    path = Path(path)
+    doc = to_jsonable(data)
+    text = json.dumps(doc, indent=2, allow_nan=False, ensure_ascii=False)
+    tmp = path.with_name(path.name + ".tmp")
+    try:
+        tmp.write_text(text + "\n", encoding="utf-8")
+        os.replace(tmp, path)
+    except OSError as exc:
+        raise SummaryError(f"summary file {str(path)!r}: cannot be written ({exc.strerror})") from None
+    return path
+
+
+def read_summary(path: str | os.PathLike) -> dict:
+    """Read a summary.json (nulls stay None)."""
+    try:
+        return json.loads(Path(path).read_text(encoding="utf-8"))
+    except (OSError, json.JSONDecodeError) as exc:
+        raise SummaryError(f"summary file {str(path)!r}: cannot be read ({exc})") from None
