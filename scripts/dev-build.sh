@@ -14,5 +14,11 @@ for layer in "$@"; do
   cmake -S "$root" -B "$bdir" -G Ninja -DCMAKE_BUILD_TYPE=Release \
     -DPython_EXECUTABLE="$py" >/dev/null
   cmake --build "$bdir" --target "_$layer" -j 2
-  cp -f "$bdir"/_"$layer".*.so "$root/src/powderstream/_core/"
+  # copy then rename: a new inode, so processes that have the old module loaded keep their
+  # mapping (cp over a loaded .so kills them with SIGBUS)
+  for so in "$bdir"/_"$layer".*.so; do
+    tmp="$root/src/powderstream/_core/.$(basename "$so").tmp"
+    cp -f "$so" "$tmp"
+    mv -f "$tmp" "$root/src/powderstream/_core/$(basename "$so")"
+  done
 done
