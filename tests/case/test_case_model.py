@@ -180,3 +180,13 @@ def test_revalidate_runs_cross_section_rules():
 def test_equality_ignores_provenance(tmp_path):
     Case.default().dump(tmp_path / "c.toml")
     assert Case.load(tmp_path / "c.toml") == Case.default()
+
+
+def test_small_prefixes_parse_to_the_nearest_double():
+    """"45 um" must be the double nearest to 4.5e-5 (not 45 * 1e-6 = 4.4999999999999996e-05),
+    so that a value written in code as 45e-6 dumps back as "45 um"."""
+    from powderstream.case.units import format_quantity, parse_quantity
+
+    assert parse_quantity("45 um", "m") == 45e-6
+    assert parse_quantity("106 um", "m") == 106e-6
+    assert format_quantity(45e-6, "m", "um") == "45 um"

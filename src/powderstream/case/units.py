@@ -105,7 +105,22 @@ def parse_quantity(value: object, si: str) -> float:
     f = _factor(unit, si)
     if f is None:
         return float(ureg.Quantity(number, unit).to(si).magnitude)
-    return number * f[0]
+    return _scale(number, f[0])
+
+
+def _scale(number: float, factor: float) -> float:
+    """``number * factor``, correctly rounded when ``factor`` is the reciprocal of an integer.
+
+    Why: small prefixes are not exact in binary (1e-6 is not), so 45 * 1e-6 gives
+    4.4999999999999996e-05 while the user wrote 45 um = 4.5e-05. Dividing by the exact integer
+    1e6 rounds once and gives the nearest double to the decimal value.
+    """
+    if 0.0 < factor < 1.0:
+        inv = 1.0 / factor
+        k = round(inv)
+        if k > 0 and abs(inv - k) <= 1e-12 * inv:
+            return number / k
+    return number * factor
 
 
 def to_display(value_si: float, si: str, display: str) -> float:
@@ -113,6 +128,8 @@ def to_display(value_si: float, si: str, display: str) -> float:
     f = _factor(display, si)
     if f is None:
         return float(ureg.Quantity(value_si, si).to(display).magnitude)
+    if 0.0 < f[0] < 1.0 and abs(1.0 / f[0] - round(1.0 / f[0])) <= 1e-12 / f[0]:
+        return value_si * round(1.0 / f[0])  # exact integer multiplier, see _scale
     return value_si / f[0]
 
 
