@@ -1,0 +1,141 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""Multi-rate vs global small step on the default nozzle case in ballistic mode (issue 3 a).
+
+Two operating points: the default case (20 g/min, 4 L/min carrier) and 50 g/min with 2 L/min
+carrier. For each, the same case runs twice with ``run_case`` (real stiffness), once with
+``dem.multirate = true`` and once with the global small step; the speed-up is the ratio of the
+DEM engine wall times (the injector, Python, costs the same in both and is reported apart).
+The equality check is made on the same two runs: identical particle-particle and particle-wall
+event lists (times are integer step counts) and removals, crossing times and velocities to the
+tolerance of tests/dem/test_multirate.py.
+
+    PYTHONPATH=src .venv/bin/python benchmarks/dem/multirate_speedup.py [--window 0.01]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from _common import write
+
+from powderstream._core import _common as core_common
+from powderstream.case import Case
+from powderstream.outputs.planes import PlaneCrossings
+from powderstream.simulation import run_case
+
+
+def one(case, out: Path, multirate: bool, window: float) -> dict:
+    case.dem.multirate = multirate
+    t = time.perf_counter()
+    s = run_case(case, out, end_time=window, force=True)
+    s["total_wall_s"] = time.perf_counter() - t
+    return s
+
+
+def compare(a: Path, b: Path, h: float) -> dict:
+    """Equality of the two runs. A DEM stream is chaotic: round-off differences (the global
+    run's free flight accumulates ~1e-11 m/s per 100 us) grow by ~1e5 per collision when the
+    flights between collisions are long (~70 radii here), so after some time the *same*
+    collisions start one contact step apart. Reported: the time up to which the event lists
+    are identical, and beyond it how many events pair up (same ids) and by how many steps."""
+    ca, cb = np.load(a / "collisions.npz"), np.load(b / "collisions.npz")
+    ka = list(zip(ca["pp_time"], ca["pp_id1"], ca["pp_id2"]))
+    kb = list(zip(cb["pp_time"], cb["pp_id1"], cb["pp_id2"]))
+    first = next((i for i, (x, y) in enumerate(zip(ka, kb)) if x != y), min(len(ka), len(kb)))
+    t_ident = float(ka[first][0]) if first < len(ka) else float("inf")
+    pa_ = {(int(i), int(j)): t for t, i, j in ka}
+    pb_ = {(int(i), int(j)): t for t, i, j in kb}
+    common = set(pa_) & set(pb_)
+    shifts = np.array([abs(pa_[k] - pb_[k]) / h for k in common]) if common else np.zeros(0)
+    same_pw = all(np.array_equal(ca[k], cb[k]) for k in ("pw_time", "pw_id", "pw_wall"))
+    ra, rb = np.load(a / "removals.npz"), np.load(b / "removals.npz")
+    ma = dict(zip(ra["id"].tolist(), ra["boundary"].tolist()))
+    mb = dict(zip(rb["id"].tolist(), rb["boundary"].tolist()))
+    both = set(ma) & set(mb)
+    pa, pb = PlaneCrossings.load(a / "crossings.h5"), PlaneCrossings.load(b / "crossings.h5")
+    ia = {(int(i), int(k)): n for n, (i, k) in enumerate(zip(pa.particle_id, pa.plane))}
+    ib = {(int(i), int(k)): n for n, (i, k) in enumerate(zip(pb.particle_id, pb.plane))}
+    cm = sorted(set(ia) & set(ib))
+    out = {"pp_events": [len(ka), len(kb)], "pp_identical_until_s": t_ident,
+           "pp_identical_prefix": first, "pp_pairs_in_both": len(common),
+           "pp_pairs_only_one_run": len(set(pa_) ^ set(pb_)),
+           "pp_time_shift_steps_max": float(shifts.max()) if shifts.size else 0.0,
+           "pp_time_shift_steps_median": float(np.median(shifts)) if shifts.size else 0.0,
+           "pw_events_identical": bool(same_pw), "removed": [len(ma), len(mb)],
+           "removed_same_boundary": sum(ma[i] == mb[i] for i in both), "crossings": [int(pa.time.size), int(pb.time.size)],
+           "crossings_matched": len(cm)}
+    if cm:
+        A = np.array([ia[k] for k in cm]); B = np.array([ib[k] for k in cm])
+        rel_t = np.abs(pa.time[A] / pb.time[B] - 1)
+        va = np.column_stack([pa.vx[A], pa.vy[A], pa.vz[A]]); vb = np.column_stack([pb.vx[B], pb.vy[B], pb.vz[B]])
+        rel_v = np.abs(va - vb).max(axis=1) / np.abs(va).max()
+        out.update(crossing_time_rel_median=float(np.median(rel_t)), crossing_time_rel_p99=float(np.quantile(rel_t, 0.99)),
+                   crossing_velocity_rel_median=float(np.median(rel_v)), crossing_velocity_rel_p99=float(np.quantile(rel_v, 0.99)),
+                   crossing_velocity_rel_max=float(rel_v.max()))
+    return out
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--window", type=float, default=10e-3, help="simulated time [s] (issue: 10 ms)")
+    ap.add_argument("--threads", type=int, default=1)
+    args = ap.parse_args()
+    core_common.set_threads(args.threads)
+    points = {
+        "default (20 g/min, 4 L/min)": {},
+        "50 g/min, 2 L/min": {"mass_flow": "50 g/min", "carrier": "2 L/min"},
+    }
+    res = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        for name, over in points.items():
+            case = Case.default()
+            case.coupling.mode = "ballistic"
+            if over:
+                case.powder.mass_flow = over["mass_flow"]
+                case.nozzle.carrier_gas_flow = over["carrier"]
+            a = Path(tmp) / "mr"
+            b = Path(tmp) / "global"
+            sm = one(case, a, True, args.window)
+            sg = one(case, b, False, args.window)
+            dem_m = sm["run"]["timers"]["DEMEngine"]["value"]
+            dem_g = sg["run"]["timers"]["DEMEngine"]["value"]
+            res[name] = {
+                "window_s": args.window,
+                "in_flight_at_end": sm["mass_balance"]["in_flight"],
+                "injected": sm["mass_balance"]["injected"],
+                "contact_step_s": sm["dem"]["contact_step"]["value"],
+                "flight_step_s": sm["dem"]["flight_step"]["value"],
+                "dem_wall_s_multirate": dem_m, "dem_wall_s_global": dem_g,
+                "speedup_dem": dem_g / dem_m,
+                "injector_wall_s": sm["run"]["timers"]["InjectionEngine"]["value"],
+                "speedup_run_incl_injector": sg["run"]["wall_time"]["value"] / sm["run"]["wall_time"]["value"],
+                "small_updates_multirate": sm["dem"]["small_updates"],
+                "small_updates_global": sg["dem"]["small_updates"],
+                "free_updates_multirate": sm["dem"]["free_updates"],
+                "collision_fraction": sm["collisions"]["collision_fraction"],
+                "equality": compare(a, b, sm["dem"]["contact_step"]["value"]),
+                "mass_balance_exact": sm["mass_balance"]["exact"] and sg["mass_balance"]["exact"],
+            }
+            print(name, json.dumps(res[name], indent=1), flush=True)
+    lines = ["| operating point | window | in flight | DEM s multi-rate | DEM s global | speed-up | pp events (mr/global) | identical until | pairs only in one run | max shift [steps] | crossing v rel median / p99 |",
+             "|---|---|---|---|---|---|---|---|---|---|---|"]
+    for name, r in res.items():
+        e = r["equality"]
+        lines.append(
+            f"| {name} | {r['window_s'] * 1e3:g} ms | {r['in_flight_at_end']} | {r['dem_wall_s_multirate']:.3g} | "
+            f"{r['dem_wall_s_global']:.3g} | {r['speedup_dem']:.0f}x | {e['pp_events'][0]}/{e['pp_events'][1]} | "
+            f"{e['pp_identical_until_s'] * 1e3:.3g} ms ({e['pp_identical_prefix']} events) | {e['pp_pairs_only_one_run']} | "
+            f"{e['pp_time_shift_steps_max']:.0f} | "
+            f"{e.get('crossing_velocity_rel_median', float('nan')):.1e} / {e.get('crossing_velocity_rel_p99', float('nan')):.1e} |")
+    lines += ["", "Targets (issue 3): >= 200x at the default mass flow, >= 50x at 50 g/min with 2 L/min."]
+    write("multirate_speedup", {"results": res}, "\n".join(lines))
+
+
+if __name__ == "__main__":
+    main()

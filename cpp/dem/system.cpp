@@ -1,0 +1,1307 @@
+// SPDX-License-Identifier: GPL-3.0-or-later
+// DEM system: insertion, walls, global and multi-rate stepping, recorders (see system.hpp).
+#include "dem/system.hpp"
+
+#include <omp.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <limits>
+#include <numeric>
+#include <sstream>
+
+namespace powderstream::dem {
+
+// ---------------------------------------------------------------------------------------
+// Particles
+void Particles::push(int64_t pid, Vec3 x, Vec3 v, Vec3 w, double r, double m, int material,
+                     int32_t s) {
+  px.push_back(x.x); py.push_back(x.y); pz.push_back(x.z);
+  vx.push_back(v.x); vy.push_back(v.y); vz.push_back(v.z);
+  wx.push_back(w.x); wy.push_back(w.y); wz.push_back(w.z);
+  ax.push_back(0); ay.push_back(0); az.push_back(0);
+  bx.push_back(0); by.push_back(0); bz.push_back(0);
+  ex.push_back(0); ey.push_back(0); ez.push_back(0);
+  rad.push_back(r); mass.push_back(m); invm.push_back(1.0 / m);
+  invI.push_back(1.0 / (0.4 * m * r * r));  // solid sphere I = 2/5 m r^2
+  mat.push_back(material); ncoll.push_back(0); nwall.push_back(0); slot.push_back(s);
+  id.push_back(pid);
+}
+
+void Particles::reserve(std::size_t n) {
+  for (auto* v : {&px, &py, &pz, &vx, &vy, &vz, &wx, &wy, &wz, &ax, &ay, &az, &bx, &by, &bz,
+                  &ex, &ey, &ez, &rad, &mass, &invm, &invI})
+    v->reserve(n);
+  for (auto* v : {&mat, &ncoll, &nwall, &slot}) v->reserve(n);
+  id.reserve(n);
+}
+
+void Particles::swap_remove(std::size_t i) {
+  const std::size_t last = id.size() - 1;
+  auto mv = [&](auto& v) {
+    v[i] = v[last];
+    v.pop_back();
+  };
+  for (auto* v : {&px, &py, &pz, &vx, &vy, &vz, &wx, &wy, &wz, &ax, &ay, &az, &bx, &by, &bz,
+                  &ex, &ey, &ez, &rad, &mass, &invm, &invI})
+    mv(*v);
+  for (auto* v : {&mat, &ncoll, &nwall, &slot}) mv(*v);
+  mv(id);
+}
+
+// ---------------------------------------------------------------------------------------
+// Walls
+double Wall::distance(Vec3 x, Vec3* n, double* gmag) const {
+  if (kind == Plane) {
+    if (n) *n = normal;
+    if (gmag) *gmag = 1.0;
+    return dot(x - point, normal);
+  }
+  // Trilinear interpolation of the sampled signed distance. Outside the sampled box the
+  // value at the nearest box point plus the distance to the box: a 1-Lipschitz extension
+  // that keeps the look-ahead bound valid.
+  const double lx = (nx - 1) * hx, ly = (ny - 1) * hy, lz = (nz - 1) * hz;
+  Vec3 q = x - origin;
+  Vec3 c{std::clamp(q.x, 0.0, lx), std::clamp(q.y, 0.0, ly), std::clamp(q.z, 0.0, lz)};
+  const double extra = norm(q - c);
+  const double u = c.x / hx, v = c.y / hy, w = c.z / hz;
+  const int i = std::min(int(u), nx - 2), j = std::min(int(v), ny - 2), k = std::min(int(w), nz - 2);
+  const double fx = u - i, fy = v - j, fz = w - k;
+  auto at = [&](int a, int b, int cc) { return values[(std::size_t(a) * ny + b) * nz + cc]; };
+  const double c000 = at(i, j, k), c100 = at(i + 1, j, k), c010 = at(i, j + 1, k),
+               c110 = at(i + 1, j + 1, k), c001 = at(i, j, k + 1), c101 = at(i + 1, j, k + 1),
+               c011 = at(i, j + 1, k + 1), c111 = at(i + 1, j + 1, k + 1);
+  const double c00 = c000 + fx * (c100 - c000), c10 = c010 + fx * (c110 - c010);
+  const double c01 = c001 + fx * (c101 - c001), c11 = c011 + fx * (c111 - c011);
+  const double c0 = c00 + fy * (c10 - c00), c1 = c01 + fy * (c11 - c01);
+  const double val = c0 + fz * (c1 - c0);
+  if (n) {
+    const double gx = ((c100 - c000) * (1 - fy) * (1 - fz) + (c110 - c010) * fy * (1 - fz) +
+                       (c101 - c001) * (1 - fy) * fz + (c111 - c011) * fy * fz) / hx;
+    const double gy = ((c010 - c000) * (1 - fx) * (1 - fz) + (c110 - c100) * fx * (1 - fz) +
+                       (c011 - c001) * (1 - fx) * fz + (c111 - c101) * fx * fz) / hy;
+    const double gz = (c1 - c0) / hz;
+    Vec3 gr{gx, gy, gz};
+    const double gm = norm(gr);
+    *n = gm > 0 ? (1.0 / gm) * gr : Vec3{0, 0, 1};
+    if (gmag) *gmag = extra > 0 ? 1.0 : gm;
+  }
+  return val + extra;
+}
+
+double Wall::lower_bound(Vec3 x) const {
+  if (kind == Plane) return dot(x - point, normal);
+  const double lx = (nx - 1) * hx, ly = (ny - 1) * hy, lz = (nz - 1) * hz;
+  const Vec3 q = x - origin;
+  double m = -std::numeric_limits<double>::infinity();
+  bool out = false;
+  if (q.x < 0) { m = std::max(m, face_min[0]); out = true; }
+  if (q.x > lx) { m = std::max(m, face_min[1]); out = true; }
+  if (q.y < 0) { m = std::max(m, face_min[2]); out = true; }
+  if (q.y > ly) { m = std::max(m, face_min[3]); out = true; }
+  if (q.z < 0) { m = std::max(m, face_min[4]); out = true; }
+  if (q.z > lz) { m = std::max(m, face_min[5]); out = true; }
+  if (!out) return -std::numeric_limits<double>::infinity();
+  const Vec3 c{std::clamp(q.x, 0.0, lx), std::clamp(q.y, 0.0, ly), std::clamp(q.z, 0.0, lz)};
+  return norm(q - c) + m;
+}
+
+// ---------------------------------------------------------------------------------------
+// Cell grid
+
+void CellGrid::build(const double* x, const double* y, const double* z, std::size_t n,
+                     double cell) {
+  // cell size on a 2^(1/8) ladder, origin on the cell lattice (stable cells between builds)
+  cell_ = std::exp2(std::ceil(8.0 * std::log2(cell)) / 8.0);
+  inv_ = 1.0 / cell_;
+  hashed_ = false;
+  ckey_.clear();
+  cstart_.clear();
+  if (n == 0) {
+    order_.clear();
+    cstart_.push_back(0);
+    return;
+  }
+  double lo[3] = {x[0], y[0], z[0]}, hi[3] = {x[0], y[0], z[0]};
+  for (std::size_t i = 1; i < n; ++i) {
+    lo[0] = std::min(lo[0], x[i]); hi[0] = std::max(hi[0], x[i]);
+    lo[1] = std::min(lo[1], y[i]); hi[1] = std::max(hi[1], y[i]);
+    lo[2] = std::min(lo[2], z[i]); hi[2] = std::max(hi[2], z[i]);
+  }
+  ix0_ = int64_t(std::floor(lo[0] * inv_));
+  iy0_ = int64_t(std::floor(lo[1] * inv_));
+  iz0_ = int64_t(std::floor(lo[2] * inv_));
+  ox_ = double(ix0_) * cell_;
+  oy_ = double(iy0_) * cell_;
+  oz_ = double(iz0_) * cell_;
+  nx_ = int64_t((hi[0] - ox_) * inv_) + 3;  // + 2 padding cells
+  ny_ = int64_t((hi[1] - oy_) * inv_) + 3;
+  nz_ = int64_t((hi[2] - oz_) * inv_) + 1;
+  auto key = [&](std::size_t i) {
+    const int64_t ix = std::clamp<int64_t>(int64_t((x[i] - ox_) * inv_), 0, nx_ - 3);
+    const int64_t iy = std::clamp<int64_t>(int64_t((y[i] - oy_) * inv_), 0, ny_ - 3);
+    const int64_t iz = std::clamp<int64_t>(int64_t((z[i] - oz_) * inv_), 0, nz_ - 1);
+    return uint64_t(ix + nx_ * (iy + ny_ * iz));
+  };
+  // previous order as the starting permutation (indices >= n dropped, new ones appended)
+  kv_.clear();
+  std::vector<uint8_t> seen(n, 0);
+  for (const int32_t i : order_)
+    if (std::size_t(i) < n && !seen[i]) { kv_.push_back({key(i), i}); seen[i] = 1; }
+  for (std::size_t i = 0; i < n; ++i)
+    if (!seen[i]) kv_.push_back({key(i), int32_t(i)});
+  std::size_t moves = 0;
+  const std::size_t budget = 16 * n + 64;
+  bool sorted = true;
+  for (std::size_t a = 1; a < kv_.size() && sorted; ++a) {
+    const auto cur = kv_[a];
+    std::size_t b = a;
+    while (b > 0 && cur < kv_[b - 1]) {
+      kv_[b] = kv_[b - 1];
+      --b;
+      if (++moves > budget) { sorted = false; break; }
+    }
+    kv_[b] = cur;
+  }
+  if (!sorted) std::sort(kv_.begin(), kv_.end());
+  order_.resize(n);
+  for (std::size_t i = 0; i < n; ++i) {
+    order_[i] = kv_[i].second;
+    if (i == 0 || kv_[i].first != kv_[i - 1].first) {
+      ckey_.push_back(kv_[i].first);
+      cstart_.push_back(int32_t(i));
+    }
+  }
+  cstart_.push_back(int32_t(n));
+}
+
+void CellGrid::build_hash() const {
+  std::size_t cap = 16;
+  shift_ = 60;
+  while (cap < 2 * ckey_.size()) { cap <<= 1; --shift_; }
+  mask_ = cap - 1;
+  table_.assign(cap, -1);
+  for (std::size_t c = 0; c < ckey_.size(); ++c) {
+    uint64_t hsh = (ckey_[c] * 0x9E3779B97F4A7C15ull) >> shift_;
+    while (table_[hsh & mask_] >= 0) ++hsh;
+    table_[hsh & mask_] = int32_t(c);
+  }
+  hashed_ = true;
+}
+
+int64_t CellGrid::lookup(uint64_t key) const {
+  uint64_t hsh = (key * 0x9E3779B97F4A7C15ull) >> shift_;
+  while (true) {
+    const int32_t c = table_[hsh & mask_];
+    if (c < 0) return -1;
+    if (ckey_[c] == key) return c;
+    ++hsh;
+  }
+}
+
+template <class F>
+void CellGrid::for_each_pair(F&& f) const {
+  const std::size_t nc = ckey_.size();
+  // key offsets of the rows searched from a cell: same row, (dy, dz) = (1, 0), (-1, 1),
+  // (0, 1), (1, 1); each row searched over ix - 1 .. ix + 1. Together with "later cells only"
+  // in the same row these are the 13 half-stencil neighbours.
+  const int64_t layer = nx_ * ny_;
+  const int64_t offs[5] = {0, nx_, layer - nx_, layer, layer + nx_};
+  std::size_t ptr[5] = {0, 0, 0, 0, 0};
+  for (std::size_t c = 0; c < nc; ++c) {
+    const int64_t k = int64_t(ckey_[c]);
+    const int32_t c0 = cstart_[c], c1 = cstart_[c + 1];
+    for (int32_t a = c0; a < c1; ++a)  // pairs inside the cell
+      for (int32_t b = a + 1; b < c1; ++b) f(order_[a], order_[b]);
+    for (int r = 0; r < 5; ++r) {
+      const int64_t lo = k + offs[r] - (r == 0 ? -1 : 1), hi = k + offs[r] + 1;
+      std::size_t& p = ptr[r];
+      while (p < nc && int64_t(ckey_[p]) < lo) ++p;
+      for (std::size_t q = p; q < nc && int64_t(ckey_[q]) <= hi; ++q)
+        for (int32_t a = c0; a < c1; ++a)
+          for (int32_t b = cstart_[q]; b < cstart_[q + 1]; ++b) f(order_[a], order_[b]);
+    }
+  }
+}
+
+template <class F>
+void CellGrid::visit(Vec3 lo, Vec3 hi, F&& f) const {
+  if (ckey_.empty()) return;
+  if (!hashed_) build_hash();
+  auto rng = [&](double a, double b, double o, int64_t nmax, int64_t& i0, int64_t& i1) {
+    const double fa = std::floor((a - o) * inv_), fb = std::floor((b - o) * inv_);
+    i0 = int64_t(std::max(fa, 0.0));
+    i1 = int64_t(std::min(fb, double(nmax - 1)));
+  };
+  int64_t x0, x1, y0, y1, z0, z1;
+  rng(lo.x, hi.x, ox_, nx_ - 2, x0, x1);
+  rng(lo.y, hi.y, oy_, ny_ - 2, y0, y1);
+  rng(lo.z, hi.z, oz_, nz_, z0, z1);
+  for (int64_t iz = z0; iz <= z1; ++iz)
+    for (int64_t iy = y0; iy <= y1; ++iy)
+      for (int64_t ix = x0; ix <= x1; ++ix) {
+        const int64_t c = lookup(uint64_t(ix + nx_ * (iy + ny_ * iz)));
+        if (c < 0) continue;
+        for (int32_t k = cstart_[c]; k < cstart_[c + 1]; ++k) f(order_[k]);
+      }
+}
+
+// ---------------------------------------------------------------------------------------
+// System set-up
+System::System(LawKind law, Vec3 gravity, double shear_ratio)
+    : law_(law), g_(gravity), shear_ratio_(shear_ratio), removed_by_(6, 0) {}
+
+int System::add_material(const Material& m) {
+  mats_.push_back(m);
+  tables_dirty_ = true;
+  return int(mats_.size()) - 1;
+}
+
+void System::update_pair_tables() {
+  if (!tables_dirty_) return;
+  const std::size_t nm = mats_.size();
+  table_.assign(nm * nm, PairTable{});
+  for (std::size_t a = 0; a < nm; ++a)
+    for (std::size_t b = a; b < nm; ++b) {
+      if (mats_[a].rigid() && mats_[b].rigid()) continue;
+      const Material& A = mats_[a].rigid() ? mats_[b] : mats_[a];
+      const Material& B = mats_[a].rigid() ? mats_[a] : mats_[b];
+      table_[a * nm + b] = make_pair_table(A, B);
+      table_[b * nm + a] = table_[a * nm + b];
+    }
+  tables_dirty_ = false;
+}
+
+int System::add_plane(Vec3 point, Vec3 normal, int material, bool absorbing,
+                      const std::string& name) {
+  if (walls_.size() >= 4000) throw std::invalid_argument("too many walls");
+  Wall w;
+  w.kind = Wall::Plane;
+  w.name = name;
+  w.material = material;
+  w.absorbing = absorbing;
+  w.point = point;
+  const double nn = norm(normal);
+  if (!(nn > 0)) throw std::invalid_argument("plane normal must be non-zero");
+  w.normal = (1.0 / nn) * normal;
+  w.lipschitz = 1.0;
+  walls_.push_back(std::move(w));
+  removed_by_.push_back(0);
+  lists_valid_ = false;
+  return int(walls_.size()) - 1;
+}
+
+int System::add_sdf(Vec3 origin, Vec3 spacing, int nx, int ny, int nz, std::vector<double> values,
+                    int material, bool absorbing, const std::string& name) {
+  if (nx < 2 || ny < 2 || nz < 2) throw std::invalid_argument("SDF grid needs >= 2 nodes per axis");
+  if (values.size() != std::size_t(nx) * ny * nz) throw std::invalid_argument("SDF size mismatch");
+  Wall w;
+  w.kind = Wall::Sdf;
+  w.name = name;
+  w.material = material;
+  w.absorbing = absorbing;
+  w.origin = origin;
+  w.hx = spacing.x; w.hy = spacing.y; w.hz = spacing.z;
+  w.nx = nx; w.ny = ny; w.nz = nz;
+  w.values = std::move(values);
+  w.lipschitz = std::sqrt(3.0);
+  for (double& f : w.face_min) f = std::numeric_limits<double>::infinity();
+  for (int i = 0; i < nx; ++i)
+    for (int j = 0; j < ny; ++j)
+      for (int k = 0; k < nz; ++k) {
+        const double v = w.values[(std::size_t(i) * ny + j) * nz + k];
+        if (i == 0) w.face_min[0] = std::min(w.face_min[0], v);
+        if (i == nx - 1) w.face_min[1] = std::min(w.face_min[1], v);
+        if (j == 0) w.face_min[2] = std::min(w.face_min[2], v);
+        if (j == ny - 1) w.face_min[3] = std::min(w.face_min[3], v);
+        if (k == 0) w.face_min[4] = std::min(w.face_min[4], v);
+        if (k == nz - 1) w.face_min[5] = std::min(w.face_min[5], v);
+      }
+  walls_.push_back(std::move(w));
+  removed_by_.push_back(0);
+  lists_valid_ = false;
+  return int(walls_.size()) - 1;
+}
+
+void System::set_box(Vec3 lo, Vec3 hi) {
+  has_box_ = true;
+  box_lo_ = lo;
+  box_hi_ = hi;
+}
+
+void System::set_planes(std::vector<double> z) {
+  std::sort(z.begin(), z.end());
+  planes_ = std::move(z);
+  for (std::size_t i = 0; i < p_.size(); ++i) p_.slot[i] = slot_of(p_.pz[i], false);
+}
+
+void System::set_stepping(double h, int64_t nflight, double skin, double max_overlap) {
+  if (!(h > 0) || nflight < 1 || !(skin > 0) || !(max_overlap > 0))
+    throw std::invalid_argument("invalid stepping parameters");
+  h_ = h;
+  nflight_ = nflight;
+  skin_ = skin;
+  max_overlap_ = max_overlap;
+  lists_valid_ = false;
+}
+
+int32_t System::slot_of(double z, bool strict) const {
+  // number of planes below z (strict) or at or below z
+  auto it = strict ? std::lower_bound(planes_.begin(), planes_.end(), z)
+                   : std::upper_bound(planes_.begin(), planes_.end(), z);
+  return int32_t(it - planes_.begin());
+}
+
+std::vector<int64_t> System::add_spheres(std::size_t n, const double* pos, const double* vel,
+                                         const double* omega, const double* radius,
+                                         const int32_t* material) {
+  std::vector<int64_t> ids(n);
+  p_.reserve(p_.size() + n);
+  for (std::size_t k = 0; k < n; ++k) {
+    const int m = material[k];
+    if (m < 0 || std::size_t(m) >= mats_.size() || mats_[m].rigid())
+      throw std::invalid_argument("invalid particle material index");
+    const double r = radius[k];
+    const double mass = mats_[m].density * (4.0 / 3.0) * M_PI * r * r * r;
+    const Vec3 x{pos[3 * k], pos[3 * k + 1], pos[3 * k + 2]};
+    p_.push(next_id_, x, {vel[3 * k], vel[3 * k + 1], vel[3 * k + 2]},
+            {omega[3 * k], omega[3 * k + 1], omega[3 * k + 2]}, r, mass, m, slot_of(x.z, false));
+    ids[k] = next_id_++;
+  }
+  injected_ += int64_t(n);
+  stats_.inserted += int64_t(n);
+  lists_valid_ = false;
+  return ids;
+}
+
+void System::schedule(std::size_t n, const double* t, const double* pos, const double* vel,
+                      const double* radius, const int32_t* material) {
+  // compact the consumed head, then append and keep the remainder sorted by time
+  pend_.erase(pend_.begin(), pend_.begin() + std::ptrdiff_t(pend_next_));
+  pend_next_ = 0;
+  for (std::size_t k = 0; k < n; ++k) {
+    const int m = material[k];
+    if (m < 0 || std::size_t(m) >= mats_.size() || mats_[m].rigid())
+      throw std::invalid_argument("invalid particle material index");
+    pend_.push_back({t[k], {pos[3 * k], pos[3 * k + 1], pos[3 * k + 2]},
+                     {vel[3 * k], vel[3 * k + 1], vel[3 * k + 2]}, radius[k], m});
+  }
+  std::stable_sort(pend_.begin(), pend_.end(),
+                   [](const Pending& a, const Pending& b) { return a.t < b.t; });
+}
+
+double System::next_pending_time() const {
+  return pend_next_ < pend_.size() ? pend_[pend_next_].t : std::numeric_limits<double>::infinity();
+}
+
+void System::set_external_force(std::size_t n, const double* f) {
+  if (n != p_.size()) throw std::invalid_argument("external force array must have one row per particle");
+  for (std::size_t i = 0; i < n; ++i) {
+    p_.ex[i] = f[3 * i];
+    p_.ey[i] = f[3 * i + 1];
+    p_.ez[i] = f[3 * i + 2];
+  }
+}
+
+// ---------------------------------------------------------------------------------------
+// Diagnostics
+double System::kinetic_energy() const {
+  double e = 0;
+  for (std::size_t i = 0; i < p_.size(); ++i) {
+    e += 0.5 * p_.mass[i] * (p_.vx[i] * p_.vx[i] + p_.vy[i] * p_.vy[i] + p_.vz[i] * p_.vz[i]);
+    e += 0.5 / p_.invI[i] * (p_.wx[i] * p_.wx[i] + p_.wy[i] * p_.wy[i] + p_.wz[i] * p_.wz[i]);
+  }
+  return e;
+}
+
+Vec3 System::momentum() const {
+  Vec3 m;
+  for (std::size_t i = 0; i < p_.size(); ++i)
+    m += p_.mass[i] * Vec3{p_.vx[i], p_.vy[i], p_.vz[i]};
+  return m;
+}
+
+template <LawKind L>
+double System::stored_energy_pair(int32_t i, int32_t j, const Spring& s) const {
+  const Vec3 d{p_.px[j] - p_.px[i], p_.py[j] - p_.py[i], p_.pz[j] - p_.pz[i]};
+  const double delta = p_.rad[i] + p_.rad[j] - norm(d);
+  const std::size_t nm = mats_.size();
+  const ContactConst c = pair_const<L>(table_[p_.mat[i] * nm + p_.mat[j]], p_.rad[i], p_.rad[j],
+                                       p_.mass[i], p_.mass[j], shear_ratio_);
+  return stored_energy<L>(c, delta, s);
+}
+
+template <LawKind L>
+double System::stored_energy_wall(int32_t i, int32_t w, const Spring& s) const {
+  const Vec3 x{p_.px[i], p_.py[i], p_.pz[i]};
+  const double delta = p_.rad[i] - walls_[w].distance(x, nullptr);
+  const std::size_t nm = mats_.size();
+  const ContactConst c = wall_const<L>(table_[p_.mat[i] * nm + walls_[w].material], p_.rad[i],
+                                       p_.mass[i], shear_ratio_);
+  return stored_energy<L>(c, delta, s);
+}
+
+double System::contact_energy() const {
+  std::unordered_map<int64_t, int32_t> at;
+  for (std::size_t i = 0; i < p_.size(); ++i) at[p_.id[i]] = int32_t(i);
+  double e = 0;
+  for (const auto& [key, s] : pp_hist_) {
+    const int32_t i = at.at(int64_t(key >> 32)), j = at.at(int64_t(key & 0xffffffffull));
+    e += law_ == LawKind::Linear ? stored_energy_pair<LawKind::Linear>(i, j, s)
+                                 : stored_energy_pair<LawKind::HertzMindlin>(i, j, s);
+  }
+  for (const auto& [key, s] : pw_hist_) {
+    const int32_t i = at.at(int64_t(key >> 12)), w = int32_t(key & 0xfffull);
+    e += law_ == LawKind::Linear ? stored_energy_wall<LawKind::Linear>(i, w, s)
+                                 : stored_energy_wall<LawKind::HertzMindlin>(i, w, s);
+  }
+  return e;
+}
+
+void System::unstable(int64_t step_index, int64_t pid, const std::string& what) const {
+  std::ostringstream os;
+  os.precision(6);
+  os << "DEM run unstable at step " << step_index << " (t = " << double(step_index) * h_
+     << " s), particle id " << pid << ": " << what
+     << ". Likely cause: the time step is too large for the contact stiffness (reduce "
+        "dem.timestep_fraction, or check a dem.reduced_youngs_modulus / material "
+        "youngs_modulus the step was not derived from), or particles inserted overlapping.";
+  throw SimulationError(os.str());
+}
+
+void System::check_finite() const {
+  for (std::size_t i = 0; i < p_.size(); ++i) {
+    const double s = p_.px[i] + p_.py[i] + p_.pz[i] + p_.vx[i] + p_.vy[i] + p_.vz[i] + p_.wx[i] +
+                     p_.wy[i] + p_.wz[i];
+    if (!std::isfinite(s)) unstable(step_, p_.id[i], "non-finite position or velocity (NaN/inf)");
+  }
+}
+
+// ---------------------------------------------------------------------------------------
+// Recorders (read only)
+void System::record_crossings(std::vector<Crossing>& out, int32_t i, int32_t s_old, int32_t s_new,
+                              Vec3 x0, Vec3 v0, Vec3 a0, double t0, double dt) const {
+  // The path over the step is x0 + v0 t + a0 t^2/2 (exact in free flight; the velocity-Verlet
+  // drift over a contact step is the same quadratic). Solve for the crossing time of each
+  // plane passed, the root in [0, dt] (numerically stable form of the quadratic formula).
+  const int32_t k0 = std::min(s_old, s_new), k1 = std::max(s_old, s_new);
+  const double z1 = x0.z + dt * (v0.z + 0.5 * dt * a0.z);
+  for (int32_t k = k0; k < k1; ++k) {
+    const double zp = planes_[k];
+    const double A = 0.5 * a0.z, B = v0.z, C = x0.z - zp;
+    double t = -1.0;
+    if (A != 0.0) {
+      const double disc = std::max(B * B - 4.0 * A * C, 0.0);
+      const double q = -0.5 * (B + std::copysign(std::sqrt(disc), B));
+      const double r1 = q / A, r2 = q != 0.0 ? C / q : r1;
+      const double tol = 1e-9 * dt;
+      for (double r : {std::min(r1, r2), std::max(r1, r2)})
+        if (r >= -tol && r <= dt + tol) { t = r; break; }
+    } else if (B != 0.0) {
+      t = -C / B;
+    }
+    if (!(t >= -1e-9 * dt && t <= dt * (1 + 1e-9)))  // fall back to linear interpolation
+      t = z1 != x0.z ? dt * (zp - x0.z) / (z1 - x0.z) : 0.0;
+    t = std::clamp(t, 0.0, dt);
+    Crossing c;
+    c.plane = k;
+    c.t = t0 + t;
+    c.pos = x0 + t * v0 + (0.5 * t * t) * a0;
+    c.vel = v0 + t * a0;
+    c.radius = p_.rad[i];
+    c.ncoll = p_.ncoll[i];
+    c.id = p_.id[i];
+    out.push_back(c);
+  }
+}
+
+void System::merge_thread_crossings() {
+  for (auto& b : tbuf_) {
+    crossings.insert(crossings.end(), b.begin(), b.end());
+    b.clear();
+  }
+}
+
+// ---------------------------------------------------------------------------------------
+// Insertion and removal (at interval boundaries, identical in both stepping modes)
+void System::insert_pending() {
+  const double t_now = time();
+  std::size_t added = 0;
+  while (pend_next_ < pend_.size() && pend_[pend_next_].t <= t_now) {
+    const Pending& q = pend_[pend_next_++];
+    // Exact free flight under gravity from the event time to this interval boundary
+    // (< one flight step H): no contact or external force acts on a particle before it is
+    // in the system. The look-ahead of the next interval starts from this state.
+    const double d = t_now - q.t;
+    Vec3 x = q.pos + d * q.vel + (0.5 * d * d) * g_;
+    // The injector places spheres clear of the exact body; the sampled (trilinear) SDF can
+    // read a sphere near a bore rim as overlapping by up to the interpolation error. Such an
+    // overlap would be released as elastic energy (a spurious kick), so the sphere is moved
+    // out along the SDF normal to touching distance (a correction of the order of the
+    // interpolation error, counted in the stats).
+    for (const Wall& W : walls_) {
+      if (W.absorbing || W.lower_bound(x) >= q.radius) continue;
+      for (int it = 0; it < 4; ++it) {
+        Vec3 nw;
+        const double dist = W.distance(x, &nw);
+        if (dist >= q.radius) break;
+        x += (q.radius - dist + 1e-6 * q.radius) * nw;
+        if (it == 0) ++stats_.insertion_wall_fixes;
+      }
+    }
+    const Vec3 v = q.vel + d * g_;
+    const double mass = mats_[q.material].density * (4.0 / 3.0) * M_PI * q.radius * q.radius * q.radius;
+    p_.push(next_id_++, x, v, {0, 0, 0}, q.radius, mass, q.material, slot_of(q.pos.z, true));
+    const std::size_t i = p_.size() - 1;
+    const int32_t s_new = slot_of(x.z, false);
+    if (s_new != p_.slot[i]) {
+      record_crossings(crossings, int32_t(i), p_.slot[i], s_new, q.pos, q.vel, g_, q.t, d);
+      p_.slot[i] = s_new;
+    }
+    ++added;
+  }
+  if (added) {
+    injected_ += int64_t(added);
+    stats_.inserted += int64_t(added);
+    lists_valid_ = false;
+  }
+}
+
+void System::remove_escaped() {
+  std::vector<int64_t> gone;
+  std::size_t i = 0;
+  while (i < p_.size()) {
+    const Vec3 x{p_.px[i], p_.py[i], p_.pz[i]};
+    int b = -1;
+    if (has_box_) {
+      if (x.x < box_lo_.x) b = 0;
+      else if (x.x > box_hi_.x) b = 1;
+      else if (x.y < box_lo_.y) b = 2;
+      else if (x.y > box_hi_.y) b = 3;
+      else if (x.z < box_lo_.z) b = 4;
+      else if (x.z > box_hi_.z) b = 5;
+    }
+    for (std::size_t w = 0; b < 0 && w < walls_.size(); ++w) {
+      const double lim = walls_[w].absorbing ? p_.rad[i] : 0.0;
+      if (walls_[w].lower_bound(x) >= lim) continue;  // far from the wall: no evaluation
+      const double d = walls_[w].distance(x, nullptr);
+      // absorbing wall: removed (deposited) on touching; reflecting wall: only a centre
+      // inside the solid (a penetration the contact law failed to stop) is removed.
+      if (walls_[w].absorbing ? d < p_.rad[i] : d < 0.0) b = 6 + int(w);
+    }
+    if (b >= 0) {
+      removals.push_back({time(), int32_t(b), p_.id[i], x, {p_.vx[i], p_.vy[i], p_.vz[i]},
+                          p_.rad[i], p_.ncoll[i]});
+      ++removed_by_[b];
+      ++stats_.removed;
+      gone.push_back(p_.id[i]);
+      p_.swap_remove(i);
+    } else {
+      ++i;
+    }
+  }
+  if (!gone.empty()) {
+    lists_valid_ = false;
+    std::sort(gone.begin(), gone.end());
+    auto dead = [&](int64_t a) { return std::binary_search(gone.begin(), gone.end(), a); };
+    std::erase_if(pp_hist_, [&](const auto& kv) {
+      return dead(int64_t(kv.first >> 32)) || dead(int64_t(kv.first & 0xffffffffull));
+    });
+    std::erase_if(pw_hist_, [&](const auto& kv) { return dead(int64_t(kv.first >> 12)); });
+  }
+}
+
+// ---------------------------------------------------------------------------------------
+// Pair lists and contact history
+void System::load_history() {
+  std::size_t found = 0;
+  for (auto& e : pairs_) {
+    e.key = pp_key(p_.id[e.i], p_.id[e.j]);
+    auto it = pp_hist_.find(e.key);
+    e.active = it != pp_hist_.end();
+    e.s = e.active ? it->second : Spring{};
+    found += e.active;
+  }
+  for (auto& e : wpairs_) {
+    e.key = pw_key(p_.id[e.i], e.w);
+    auto it = pw_hist_.find(e.key);
+    e.active = it != pw_hist_.end();
+    e.s = e.active ? it->second : Spring{};
+    found += e.active;
+  }
+  // Every open contact must be on a list. A contact can legitimately be missing only when
+  // the two bodies separated during the drift just before a Verlet rebuild (the force pass
+  // would close it at once): it is closed here. Any other missing contact is an internal
+  // error of the look-ahead or of the Verlet skin and stops the run.
+  if (found != pp_hist_.size() + pw_hist_.size()) {
+    std::unordered_map<int64_t, int32_t> at;
+    for (std::size_t i = 0; i < p_.size(); ++i) at[p_.id[i]] = int32_t(i);
+    std::unordered_map<uint64_t, int> listed;
+    for (const auto& e : pairs_) listed[e.key] = 1;
+    std::ostringstream bad;
+    std::vector<uint64_t> closed_pp, closed_pw;
+    for (const auto& [key, sp] : pp_hist_) {
+      if (listed.count(key)) continue;
+      const int32_t i = at.at(int64_t(key >> 32)), j = at.at(int64_t(key & 0xffffffffull));
+      const Vec3 d{p_.px[j] - p_.px[i], p_.py[j] - p_.py[i], p_.pz[j] - p_.pz[i]};
+      if (norm(d) >= p_.rad[i] + p_.rad[j]) closed_pp.push_back(key);
+      else bad << " particles " << (key >> 32) << "-" << (key & 0xffffffffull);
+    }
+    listed.clear();
+    for (const auto& e : wpairs_) listed[e.key] = 1;
+    for (const auto& [key, sp] : pw_hist_) {
+      if (listed.count(key)) continue;
+      const int32_t i = at.at(int64_t(key >> 12));
+      const int w = int(key & 0xfffull);
+      if (walls_[w].distance({p_.px[i], p_.py[i], p_.pz[i]}, nullptr) >= p_.rad[i]) closed_pw.push_back(key);
+      else bad << " particle " << (key >> 12) << "-wall " << w;
+    }
+    if (!bad.str().empty())
+      throw SimulationError("internal error at step " + std::to_string(step_) +
+                            ": open contact(s) missing from the pair lists (" + bad.str() + ")");
+    for (auto k : closed_pp) pp_hist_.erase(k);
+    for (auto k : closed_pw) pw_hist_.erase(k);
+  }
+}
+
+void System::store_history() {
+  pp_hist_.clear();
+  pw_hist_.clear();
+  for (const auto& e : pairs_)
+    if (e.active) pp_hist_.emplace(e.key, e.s);
+  for (const auto& e : wpairs_)
+    if (e.active) pw_hist_.emplace(e.key, e.s);
+}
+
+void System::refresh_members() {
+  is_member_.assign(p_.size(), 0);
+  members_.clear();
+  for (const auto& e : pairs_) {
+    is_member_[e.i] = 1;
+    is_member_[e.j] = 1;
+  }
+  for (const auto& e : wpairs_) is_member_[e.i] = 1;
+  for (std::size_t i = 0; i < p_.size(); ++i)
+    if (is_member_[i]) members_.push_back(int32_t(i));
+}
+
+void System::rebuild_verlet() {
+  // Verlet list with cut-off r_i + r_j + skin: valid while every particle moved less than
+  // skin/2 since the build (accumulated bound disp_ on the largest per-step displacement).
+  const std::size_t n = p_.size();
+  pairs_.clear();
+  wpairs_.clear();
+  double rmax = 0;
+  for (std::size_t i = 0; i < n; ++i) rmax = std::max(rmax, p_.rad[i]);
+  if (pp_contacts_) {
+    grid_.build(p_.px.data(), p_.py.data(), p_.pz.data(), n, 2 * rmax + skin_);
+    grid_.for_each_pair([&](int32_t i, int32_t j) {
+      const Vec3 d{p_.px[j] - p_.px[i], p_.py[j] - p_.py[i], p_.pz[j] - p_.pz[i]};
+      const double c = p_.rad[i] + p_.rad[j] + skin_;
+      if (norm2(d) < c * c) pairs_.push_back({std::min(i, j), std::max(i, j), false, {}, 0});
+    });
+    std::sort(pairs_.begin(), pairs_.end(), [](const PairEntry& a, const PairEntry& b) {
+      return a.i != b.i ? a.i < b.i : a.j < b.j;
+    });
+  }
+  for (std::size_t w = 0; w < walls_.size(); ++w) {
+    if (walls_[w].absorbing) continue;
+    for (std::size_t i = 0; i < n; ++i) {
+      const Vec3 xi{p_.px[i], p_.py[i], p_.pz[i]};
+      if (walls_[w].lower_bound(xi) - p_.rad[i] >= walls_[w].lipschitz * skin_) continue;
+      const double d = walls_[w].distance(xi, nullptr) - p_.rad[i];
+      if (d < walls_[w].lipschitz * skin_) wpairs_.push_back({int32_t(i), int32_t(w), false, {}, 0});
+    }
+  }
+  refresh_members();
+  load_history();
+  disp_ = 0.0;
+  lists_valid_ = true;
+  ++stats_.rebuilds;
+}
+
+// ---------------------------------------------------------------------------------------
+// Kernels
+void System::kick_drift_all(int64_t step_index) {
+  // First half of velocity Verlet for every particle: v += h/2 a(x_n); x += h v.
+  // Static partition over threads (deterministic); serial below 8192 particles, where a
+  // parallel region costs more than it saves.
+  const std::size_t n = p_.size();
+  const double h = h_, hh = 0.5 * h_;
+  const double t0 = double(step_index) * h_;
+  const bool rec = !planes_.empty();
+  const int32_t np = int32_t(planes_.size());
+  const int nt = n > 8192 ? omp_get_max_threads() : 1;
+  if (int(tbuf_.size()) < nt) tbuf_.resize(nt);
+  auto body = [&](std::size_t i0, std::size_t i1, std::vector<Crossing>& buf) {
+    double vmax2 = 0.0;
+    for (std::size_t i = i0; i < i1; ++i) {
+      const double im = p_.invm[i];
+      const double a0x = g_.x + p_.ex[i] * im + p_.ax[i];
+      const double a0y = g_.y + p_.ey[i] * im + p_.ay[i];
+      const double a0z = g_.z + p_.ez[i] * im + p_.az[i];
+      const double v0x = p_.vx[i], v0y = p_.vy[i], v0z = p_.vz[i];
+      const double vhx = v0x + hh * a0x, vhy = v0y + hh * a0y, vhz = v0z + hh * a0z;
+      const double x0 = p_.px[i], y0 = p_.py[i], z0 = p_.pz[i];
+      p_.vx[i] = vhx; p_.vy[i] = vhy; p_.vz[i] = vhz;
+      p_.px[i] = x0 + h * vhx; p_.py[i] = y0 + h * vhy;
+      const double z1 = z0 + h * vhz;
+      p_.pz[i] = z1;
+      vmax2 = std::max(vmax2, vhx * vhx + vhy * vhy + vhz * vhz);
+      if (rec) {
+        const int32_t s = p_.slot[i];
+        if ((s < np && z1 >= planes_[s]) || (s > 0 && z1 < planes_[s - 1])) {
+          const int32_t sn = slot_of(z1, false);
+          record_crossings(buf, int32_t(i), s, sn, {x0, y0, z0}, {v0x, v0y, v0z}, {a0x, a0y, a0z}, t0, h);
+          p_.slot[i] = sn;
+        }
+      }
+    }
+    return vmax2;
+  };
+  double vmax2 = 0.0;
+  if (nt == 1) {
+    vmax2 = body(0, n, tbuf_[0]);
+  } else {
+#pragma omp parallel num_threads(nt) reduction(max : vmax2)
+    {
+      const int t = omp_get_thread_num(), T = omp_get_num_threads();
+      const std::size_t i0 = n * t / T, i1 = n * (t + 1) / T;
+      vmax2 = std::max(vmax2, body(i0, i1, tbuf_[t]));
+    }
+  }
+  disp_ += h * std::sqrt(vmax2);
+  merge_thread_crossings();
+}
+
+void System::kick_drift_members(int64_t step_index) {
+  const double h = h_, hh = 0.5 * h_;
+  const double t0 = double(step_index) * h_;
+  const int32_t np = int32_t(planes_.size());
+  if (tbuf_.empty()) tbuf_.resize(1);
+  for (const int32_t i : members_) {
+    const double im = p_.invm[i];
+    const Vec3 a0{g_.x + p_.ex[i] * im + p_.ax[i], g_.y + p_.ey[i] * im + p_.ay[i],
+                  g_.z + p_.ez[i] * im + p_.az[i]};
+    const Vec3 v0{p_.vx[i], p_.vy[i], p_.vz[i]};
+    const Vec3 x0{p_.px[i], p_.py[i], p_.pz[i]};
+    const Vec3 vh = v0 + hh * a0;
+    const Vec3 x1 = x0 + h * vh;
+    p_.vx[i] = vh.x; p_.vy[i] = vh.y; p_.vz[i] = vh.z;
+    p_.px[i] = x1.x; p_.py[i] = x1.y; p_.pz[i] = x1.z;
+    p_.wx[i] += hh * p_.bx[i]; p_.wy[i] += hh * p_.by[i]; p_.wz[i] += hh * p_.bz[i];
+    if (np) {
+      const int32_t s = p_.slot[i];
+      if ((s < np && x1.z >= planes_[s]) || (s > 0 && x1.z < planes_[s - 1])) {
+        const int32_t sn = slot_of(x1.z, false);
+        record_crossings(crossings, i, s, sn, x0, v0, a0, t0, h);
+        p_.slot[i] = sn;
+      }
+    }
+  }
+}
+
+void System::kick_members_and_all(bool all) {
+  // Second half of velocity Verlet: v += h/2 a(x_{n+1}); the angular velocity only changes
+  // for list members (others carry no torque).
+  const double hh = 0.5 * h_;
+  if (all) {
+    const std::size_t n = p_.size();
+    const int nt = n > 8192 ? omp_get_max_threads() : 1;
+#pragma omp parallel for num_threads(nt) schedule(static) if (nt > 1)
+    for (std::size_t i = 0; i < n; ++i) {
+      const double im = p_.invm[i];
+      p_.vx[i] += hh * (g_.x + p_.ex[i] * im + p_.ax[i]);
+      p_.vy[i] += hh * (g_.y + p_.ey[i] * im + p_.ay[i]);
+      p_.vz[i] += hh * (g_.z + p_.ez[i] * im + p_.az[i]);
+    }
+  } else {
+    for (const int32_t i : members_) {
+      const double im = p_.invm[i];
+      p_.vx[i] += hh * (g_.x + p_.ex[i] * im + p_.ax[i]);
+      p_.vy[i] += hh * (g_.y + p_.ey[i] * im + p_.ay[i]);
+      p_.vz[i] += hh * (g_.z + p_.ez[i] * im + p_.az[i]);
+    }
+  }
+  for (const int32_t i : members_) {
+    p_.wx[i] += hh * p_.bx[i]; p_.wy[i] += hh * p_.by[i]; p_.wz[i] += hh * p_.bz[i];
+  }
+}
+
+template <LawKind L>
+void System::compute_forces(int64_t step_index) {
+  // Contact forces at the positions after the drift of step `step_index`, i.e. at
+  // t = (step_index + 1) h. Serial over the (few) listed pairs of a dilute stream: the
+  // accumulation order is fixed, so results do not depend on the thread count.
+  const double h = h_;
+  const double t = double(step_index + 1) * h_;
+  const std::size_t nm = mats_.size();
+  for (const int32_t i : members_) {
+    p_.ax[i] = p_.ay[i] = p_.az[i] = 0.0;
+    p_.bx[i] = p_.by[i] = p_.bz[i] = 0.0;
+  }
+  for (auto& e : pairs_) {
+    const int32_t i = e.i, j = e.j;
+    const Vec3 d{p_.px[j] - p_.px[i], p_.py[j] - p_.py[i], p_.pz[j] - p_.pz[i]};
+    const double rs = p_.rad[i] + p_.rad[j];
+    const double d2 = norm2(d);
+    if (d2 >= rs * rs) {
+      if (e.active) { e.active = false; e.s = Spring{}; }
+      continue;
+    }
+    const double dist = std::sqrt(d2);
+    const double delta = rs - dist;
+    const Vec3 n = (1.0 / dist) * d;  // from i to j
+    if (delta > max_overlap_ * std::min(p_.rad[i], p_.rad[j]))
+      unstable(step_index + 1, p_.id[delta > 0 ? i : j],
+               "overlap with particle " + std::to_string(p_.id[j]) + " is " +
+                   std::to_string(delta / std::min(p_.rad[i], p_.rad[j])) +
+                   " of the smaller radius (limit " + std::to_string(max_overlap_) + ")");
+    const double ai = p_.rad[i] - 0.5 * delta, aj = p_.rad[j] - 0.5 * delta;  // lever arms [m]
+    const Vec3 wi{p_.wx[i], p_.wy[i], p_.wz[i]}, wj{p_.wx[j], p_.wy[j], p_.wz[j]};
+    const Vec3 dv{p_.vx[i] - p_.vx[j], p_.vy[i] - p_.vy[j], p_.vz[i] - p_.vz[j]};
+    const Vec3 vrel = dv + cross(ai * wi + aj * wj, n);
+    if (!e.active) {
+      e.active = true;
+      e.s = Spring{};
+      const Vec3 xi{p_.px[i], p_.py[i], p_.pz[i]};
+      collisions.push_back({t, xi + ai * n, dot(dv, n), p_.id[i], p_.id[j]});
+      ++p_.ncoll[i];
+      ++p_.ncoll[j];
+      ++stats_.contacts_pp;
+    }
+    const double twist = 0.5 * h * dot(wi + wj, n);
+    const ContactConst c = pair_const<L>(table_[p_.mat[i] * nm + p_.mat[j]], p_.rad[i], p_.rad[j],
+                                         p_.mass[i], p_.mass[j], shear_ratio_);
+    Vec3 ft;
+    double fn;
+    const Vec3 F = contact_force<L>(c, delta, n, vrel, twist, h, e.s, ft, fn);
+    const double imi = p_.invm[i], imj = p_.invm[j];
+    p_.ax[i] += F.x * imi; p_.ay[i] += F.y * imi; p_.az[i] += F.z * imi;
+    p_.ax[j] -= F.x * imj; p_.ay[j] -= F.y * imj; p_.az[j] -= F.z * imj;
+    const Vec3 tq = cross(n, ft);  // torque per unit lever arm, same sign on both bodies
+    const double ci = ai * p_.invI[i], cj = aj * p_.invI[j];
+    p_.bx[i] += ci * tq.x; p_.by[i] += ci * tq.y; p_.bz[i] += ci * tq.z;
+    p_.bx[j] += cj * tq.x; p_.by[j] += cj * tq.y; p_.bz[j] += cj * tq.z;
+  }
+  for (auto& e : wpairs_) {
+    const int32_t i = e.i;
+    const Wall& W = walls_[e.w];
+    const Vec3 xi{p_.px[i], p_.py[i], p_.pz[i]};
+    Vec3 nw;
+    double gm = 1.0;
+    const double dist = W.distance(xi, &nw, &gm);
+    const double delta = p_.rad[i] - dist;
+    if (delta <= 0.0) {
+      if (e.active) { e.active = false; e.s = Spring{}; }
+      continue;
+    }
+    if (delta > max_overlap_ * p_.rad[i])
+      unstable(step_index + 1, p_.id[i],
+               "overlap with wall '" + W.name + "' is " + std::to_string(delta / p_.rad[i]) +
+                   " of the radius (limit " + std::to_string(max_overlap_) + ")");
+    const Vec3 n = -nw;  // from the particle towards the wall
+    const double ai = p_.rad[i] - 0.5 * delta;
+    const Vec3 wi{p_.wx[i], p_.wy[i], p_.wz[i]};
+    const Vec3 v{p_.vx[i], p_.vy[i], p_.vz[i]};
+    const Vec3 vrel = v + ai * cross(wi, n);
+    if (!e.active) {
+      e.active = true;
+      e.s = Spring{};
+      wall_events.push_back({t, xi + ai * n, dot(v, n), p_.id[i], e.w});
+      ++p_.nwall[i];
+      ++stats_.contacts_pw;
+    }
+    const double twist = 0.5 * h * dot(wi, n);
+    const ContactConst c = wall_const<L>(table_[p_.mat[i] * nm + W.material], p_.rad[i], p_.mass[i],
+                                         shear_ratio_);
+    Vec3 ft;
+    double fn;
+    Vec3 F = contact_force<L>(c, delta, n, vrel, twist, h, e.s, ft, fn);
+    // Conservative wall: the elastic normal force is -dU/dx with U(delta = r - sdf(x)), i.e.
+    // f_n(delta) grad(sdf), whose length is f_n |grad sdf|; the trilinear gradient is not a
+    // unit vector, and using the unit normal alone would make the force non-conservative
+    // (energy pumped into a particle bouncing in a bore). Planes: |grad| = 1, unchanged.
+    if (gm != 1.0) F -= ((gm - 1.0) * fn) * n;
+    const double imi = p_.invm[i];
+    p_.ax[i] += F.x * imi; p_.ay[i] += F.y * imi; p_.az[i] += F.z * imi;
+    const Vec3 tq = cross(n, ft);
+    const double ci = ai * p_.invI[i];
+    p_.bx[i] += ci * tq.x; p_.by[i] += ci * tq.y; p_.bz[i] += ci * tq.z;
+  }
+}
+
+void System::free_flight(int64_t nsteps) {
+  // One exact step over H for every particle outside the contact groups:
+  // x += v H + a H^2/2, v += a H, a = g + F_ext/m constant over the interval.
+  const std::size_t n = p_.size();
+  const double H = double(nsteps) * h_;
+  const double t0 = time();
+  const bool rec = !planes_.empty();
+  const int32_t np = int32_t(planes_.size());
+  const int nt = n > 8192 ? omp_get_max_threads() : 1;
+  if (int(tbuf_.size()) < nt) tbuf_.resize(nt);
+  const uint8_t* mem = is_member_.data();
+#pragma omp parallel num_threads(nt)
+  {
+    auto& buf = tbuf_[omp_get_thread_num()];
+#pragma omp for schedule(static)
+    for (std::size_t i = 0; i < n; ++i) {
+      if (mem[i]) continue;
+      const double im = p_.invm[i];
+      const double a0x = g_.x + p_.ex[i] * im, a0y = g_.y + p_.ey[i] * im, a0z = g_.z + p_.ez[i] * im;
+      const double v0x = p_.vx[i], v0y = p_.vy[i], v0z = p_.vz[i];
+      const double x0 = p_.px[i], y0 = p_.py[i], z0 = p_.pz[i];
+      p_.px[i] = x0 + H * (v0x + 0.5 * H * a0x);
+      p_.py[i] = y0 + H * (v0y + 0.5 * H * a0y);
+      const double z1 = z0 + H * (v0z + 0.5 * H * a0z);
+      p_.pz[i] = z1;
+      p_.vx[i] = v0x + H * a0x; p_.vy[i] = v0y + H * a0y; p_.vz[i] = v0z + H * a0z;
+      p_.ax[i] = p_.ay[i] = p_.az[i] = 0.0;
+      p_.bx[i] = p_.by[i] = p_.bz[i] = 0.0;
+      if (rec) {
+        const int32_t s = p_.slot[i];
+        if ((s < np && z1 >= planes_[s]) || (s > 0 && z1 < planes_[s - 1])) {
+          const int32_t sn = slot_of(z1, false);
+          record_crossings(buf, int32_t(i), s, sn, {x0, y0, z0}, {v0x, v0y, v0z}, {a0x, a0y, a0z}, t0, H);
+          p_.slot[i] = sn;
+        }
+      }
+    }
+  }
+  merge_thread_crossings();
+}
+
+// ---------------------------------------------------------------------------------------
+// Multi-rate look-ahead
+template <LawKind L>
+void System::build_groups(int64_t nsteps) {
+  // Which particles can touch another particle or a wall within the interval H?
+  //
+  // Free flight of two particles: their separation changes by at most
+  //   |v_i - v_j| H + |a_i - a_j| H^2/2            (exact relative trajectory bound)
+  // A particle inside a contact group deviates from its free flight by at most D_i H, where
+  // D_i bounds |v_i(t) - v_i(0) - a_i t|. D_i follows from energy: contacts are elastic or
+  // dissipative, so in the centre-of-mass frame of the group (walls: the lab frame, walls
+  // are fixed) no particle can be faster than sqrt(2 E / m_i), E = translational and
+  // rotational kinetic energy plus the elastic energy stored in the open contacts of the
+  // group, enlarged by the safety factor (1 + energy_safety_) for the O((omega h)^2) energy
+  // error of velocity Verlet. A pair (i, j) is linked when
+  //   gap_ij < |v_i - v_j| H + |a_i - a_j| H^2/2 + (D_i + D_j) H + margin,
+  // a particle and a wall when gap < L_w ((|v_i| + D_i) H + |a_i| H^2/2) + margin.
+  // Linked particles form components (union-find); D is recomputed for the components and
+  // the search repeated until no link is added (D only grows, so this terminates). Pairs
+  // never linked cannot touch within H: collisions are never missed.
+  const std::size_t n = p_.size();
+  const double H = double(nsteps) * h_;
+  pairs_.clear();
+  wpairs_.clear();
+  members_.clear();
+  is_member_.assign(n, 0);
+  if (n == 0) return;
+  dev_.assign(n, 0.0);
+  uf_.resize(n);
+  std::vector<double>& ax = acc_;  // free-flight accelerations, 3 per particle
+  ax.resize(3 * n);
+  Vec3 ub, ab;
+  double rmax = 0, rmin = std::numeric_limits<double>::infinity();
+  for (std::size_t i = 0; i < n; ++i) {
+    const double im = p_.invm[i];
+    ax[3 * i] = g_.x + p_.ex[i] * im;
+    ax[3 * i + 1] = g_.y + p_.ey[i] * im;
+    ax[3 * i + 2] = g_.z + p_.ez[i] * im;
+    ub += Vec3{p_.vx[i], p_.vy[i], p_.vz[i]};
+    ab += Vec3{ax[3 * i], ax[3 * i + 1], ax[3 * i + 2]};
+    rmax = std::max(rmax, p_.rad[i]);
+    rmin = std::min(rmin, p_.rad[i]);
+  }
+  ub *= 1.0 / double(n);
+  ab *= 1.0 / double(n);
+  auto vel = [&](std::size_t i) { return Vec3{p_.vx[i], p_.vy[i], p_.vz[i]}; };
+  auto acc = [&](std::size_t i) { return Vec3{ax[3 * i], ax[3 * i + 1], ax[3 * i + 2]}; };
+  auto pos = [&](std::size_t i) { return Vec3{p_.px[i], p_.py[i], p_.pz[i]}; };
+  double vdev_max = 0, adev_max = 0;
+  for (std::size_t i = 0; i < n; ++i) {
+    vdev_max = std::max(vdev_max, norm(vel(i) - ub));
+    adev_max = std::max(adev_max, norm(acc(i) - ab));
+  }
+  const double margin = 1e-3 * rmin;  // [m] covers round-off of positions (~1e-16 |x|)
+  margin_ = margin;
+  const double cell = 2 * rmax + 2 * vdev_max * H + adev_max * H * H + margin;
+  grid_.build(p_.px.data(), p_.py.data(), p_.pz.data(), n, cell);
+
+  auto linked = [&](std::size_t i, std::size_t j) {
+    const double gap = norm(pos(j) - pos(i)) - p_.rad[i] - p_.rad[j];
+    const double bound = norm(vel(i) - vel(j)) * H + 0.5 * norm(acc(i) - acc(j)) * H * H +
+                         (dev_[i] + dev_[j]) * H + margin;
+    return gap < bound;
+  };
+  std::vector<uint8_t> searched;  // only the components' members search again
+  double dmax = 0.0;
+  auto search = [&](std::size_t i, bool only_higher) {
+    if (!pp_contacts_) return;
+    const Vec3 xi = pos(i);
+    const double R = p_.rad[i] + rmax + (norm(vel(i) - ub) + vdev_max + dev_[i] + dmax) * H +
+                     0.5 * (norm(acc(i) - ab) + adev_max) * H * H + margin;
+    grid_.visit(xi - Vec3{R, R, R}, xi + Vec3{R, R, R}, [&](int32_t j) {
+      if (std::size_t(j) == i) return;
+      if (only_higher ? std::size_t(j) < i : (is_member_[j] && std::size_t(j) < i)) return;
+      if (linked(i, j)) pairs_.push_back({int32_t(std::min<std::size_t>(i, j)),
+                                          int32_t(std::max<std::size_t>(i, j)), false, {}, 0});
+    });
+  };
+  auto wall_search = [&](std::size_t i) {
+    for (std::size_t w = 0; w < walls_.size(); ++w) {
+      const Wall& W = walls_[w];
+      if (W.absorbing) continue;
+      const double bound =
+          W.lipschitz * ((norm(vel(i)) + dev_[i]) * H + 0.5 * norm(acc(i)) * H * H) + margin;
+      if (W.lower_bound(pos(i)) - p_.rad[i] >= bound) continue;
+      const double gap = W.distance(pos(i), nullptr) - p_.rad[i];
+      if (gap < bound) wpairs_.push_back({int32_t(i), int32_t(w), false, {}, 0});
+    }
+  };
+  // iteration 0: every pair in adjacent cells, no deviation (the cell covers
+  // r_i + r_j + the free-flight bound)
+  if (pp_contacts_) {
+    const double bmax = 2 * rmax + 2 * vdev_max * H + adev_max * H * H + margin;
+    const double b2 = bmax * bmax;
+    grid_.for_each_pair([&](int32_t i, int32_t j) {
+      const double dx = p_.px[j] - p_.px[i], dy = p_.py[j] - p_.py[i], dz = p_.pz[j] - p_.pz[i];
+      if (dx * dx + dy * dy + dz * dz >= b2) return;
+      if (linked(std::size_t(i), std::size_t(j)))
+        pairs_.push_back({std::min(i, j), std::max(i, j), false, {}, 0});
+    });
+  }
+  for (std::size_t i = 0; i < n; ++i) wall_search(i);
+  if (pairs_.empty() && wpairs_.empty()) return;
+
+  struct Comp {
+    double M, ke, erot, stored, aext, krel;
+    Vec3 P;
+    bool wall;
+  };
+  std::vector<Comp> comp(n);
+  auto find = [&](int32_t a) {
+    while (uf_[a] != a) { uf_[a] = uf_[uf_[a]]; a = uf_[a]; }
+    return a;
+  };
+  const std::size_t nm = mats_.size();
+  std::size_t nl = pairs_.size(), nwl = wpairs_.size();
+  for (int iter = 0; iter < 1000; ++iter) {
+    ++stats_.group_iterations;
+    // members and components
+    for (const int32_t m : members_) is_member_[m] = 0;
+    members_.clear();
+    for (const auto& e : pairs_) { is_member_[e.i] = 1; is_member_[e.j] = 1; }
+    for (const auto& e : wpairs_) is_member_[e.i] = 1;
+    for (std::size_t i = 0; i < n; ++i)
+      if (is_member_[i]) members_.push_back(int32_t(i));
+    for (const int32_t m : members_) { uf_[m] = m; comp[m] = Comp{0, 0, 0, 0, 0, 0, {}, false}; }
+    for (const auto& e : pairs_) {
+      const int32_t a = find(e.i), b = find(e.j);
+      if (a != b) uf_[std::max(a, b)] = std::min(a, b);
+    }
+    // energies of the components
+    for (const int32_t m : members_) {
+      Comp& c = comp[find(m)];
+      const Vec3 v = vel(m), w{p_.wx[m], p_.wy[m], p_.wz[m]};
+      c.M += p_.mass[m];
+      c.P += p_.mass[m] * v;
+      c.ke += 0.5 * p_.mass[m] * norm2(v);
+      c.erot += 0.5 / p_.invI[m] * norm2(w);
+      c.aext = std::max(c.aext, norm(Vec3{p_.ex[m], p_.ey[m], p_.ez[m]}) * p_.invm[m]);
+    }
+    for (const auto& e : pairs_) {
+      auto it = pp_hist_.find(pp_key(p_.id[e.i], p_.id[e.j]));
+      if (it != pp_hist_.end()) comp[find(e.i)].stored += stored_energy_pair<L>(e.i, e.j, it->second);
+    }
+    for (const auto& e : wpairs_) {
+      Comp& c = comp[find(e.i)];
+      c.wall = true;
+      auto it = pw_hist_.find(pw_key(p_.id[e.i], e.w));
+      if (it != pw_hist_.end()) c.stored += stored_energy_wall<L>(e.i, e.w, it->second);
+    }
+    for (const int32_t m : members_) {
+      Comp& c = comp[find(m)];
+      if (!c.wall) c.krel += 0.5 * p_.mass[m] * norm2(vel(m) - (1.0 / c.M) * c.P);
+    }
+    dmax = 0.0;
+    const double gH = norm(g_) * H;
+    for (const int32_t m : members_) {
+      const Comp& c = comp[find(m)];
+      double d;
+      if (c.wall) {
+        const double E = (c.ke + c.erot + c.stored) * (1.0 + energy_safety_);
+        d = std::sqrt(2.0 * E / p_.mass[m]) + 2.0 * (c.aext + norm(g_)) * H + gH + norm(vel(m));
+      } else {
+        const Vec3 V = (1.0 / c.M) * c.P;
+        const double E = (c.krel + c.erot + c.stored) * (1.0 + energy_safety_);
+        d = std::sqrt(2.0 * E / p_.mass[m]) + 4.0 * c.aext * H + norm(vel(m) - V);
+      }
+      dev_[m] = std::max(dev_[m], d);
+      dmax = std::max(dmax, dev_[m]);
+    }
+    (void)nm;
+    // search again from the members with their deviation bounds
+    pairs_.clear();
+    wpairs_.clear();
+    for (const int32_t m : members_) {
+      search(std::size_t(m), false);
+      wall_search(std::size_t(m));
+    }
+    if (pairs_.size() == nl && wpairs_.size() == nwl) break;
+    nl = pairs_.size();
+    nwl = wpairs_.size();
+  }
+  // final member list (the last search can only have reproduced the same sets)
+  for (const int32_t m : members_) is_member_[m] = 0;
+  members_.clear();
+  std::sort(pairs_.begin(), pairs_.end(),
+            [](const PairEntry& a, const PairEntry& b) { return a.i != b.i ? a.i < b.i : a.j < b.j; });
+  refresh_members();
+  load_history();
+}
+
+// ---------------------------------------------------------------------------------------
+// Stepping
+template <LawKind L>
+void System::interval_global(int64_t n) {
+  if (!lists_valid_) rebuild_verlet();
+  else load_history();
+  for (int64_t s = 0; s < n; ++s) {
+    const int64_t idx = step_ + s;
+    kick_drift_all(idx);
+    const double hh = 0.5 * h_;
+    for (const int32_t i : members_) {
+      p_.wx[i] += hh * p_.bx[i]; p_.wy[i] += hh * p_.by[i]; p_.wz[i] += hh * p_.bz[i];
+    }
+    if (2.0 * disp_ > skin_) {
+      store_history();
+      rebuild_verlet();
+    }
+    compute_forces<L>(idx);
+    kick_members_and_all(true);
+  }
+  store_history();
+  stats_.small_updates += n * int64_t(p_.size());
+}
+
+int64_t System::safe_jump(int64_t remaining) const {
+  // While no contact of the groups is open, every member is in exact free flight, so a pair
+  // can touch no earlier than tau = (gap - margin) / (|v_i - v_j| + |a_i - a_j| T/2) (the
+  // relative trajectory is a parabola; T = the rest of the interval bounds t), a member and a
+  // wall no earlier than (gap - margin) / (L_w (|v_i| + |a_i| T/2)). Returns the number of
+  // whole contact steps that can be jumped by exact free flight (0: step normally); one step
+  // is kept in hand so that a contact starts in a small step exactly as in the global run.
+  for (const auto& e : pairs_)
+    if (e.active) return 0;
+  for (const auto& e : wpairs_)
+    if (e.active) return 0;
+  const double T = double(remaining) * h_;
+  double tau = std::numeric_limits<double>::infinity();
+  auto acc = [&](int32_t i) {
+    const double im = p_.invm[i];
+    return Vec3{g_.x + p_.ex[i] * im, g_.y + p_.ey[i] * im, g_.z + p_.ez[i] * im};
+  };
+  for (const auto& e : pairs_) {
+    const int32_t i = e.i, j = e.j;
+    const Vec3 d{p_.px[j] - p_.px[i], p_.py[j] - p_.py[i], p_.pz[j] - p_.pz[i]};
+    const double gap = norm(d) - p_.rad[i] - p_.rad[j] - margin_;
+    if (gap <= 0) return 0;
+    const Vec3 dv{p_.vx[j] - p_.vx[i], p_.vy[j] - p_.vy[i], p_.vz[j] - p_.vz[i]};
+    const double rate = norm(dv) + 0.5 * norm(acc(j) - acc(i)) * T;
+    if (rate > 0) tau = std::min(tau, gap / rate);
+  }
+  for (const auto& e : wpairs_) {
+    const int32_t i = e.i;
+    const Wall& W = walls_[e.w];
+    const double gap = W.distance({p_.px[i], p_.py[i], p_.pz[i]}, nullptr) - p_.rad[i] - margin_;
+    if (gap <= 0) return 0;
+    const double rate = W.lipschitz * (norm(Vec3{p_.vx[i], p_.vy[i], p_.vz[i]}) + 0.5 * norm(acc(i)) * T);
+    if (rate > 0) tau = std::min(tau, gap / rate);
+  }
+  if (!(tau < T)) return remaining;
+  const int64_t k = int64_t(std::floor(tau / h_)) - 1;
+  return std::max<int64_t>(0, std::min(k, remaining));
+}
+
+void System::free_flight_members(int64_t k, int64_t step_index) {
+  // the exact free flight of free_flight(), for the group members over k contact steps
+  const double T = double(k) * h_;
+  const double t0 = double(step_index) * h_;
+  const int32_t np = int32_t(planes_.size());
+  for (const int32_t i : members_) {
+    const double im = p_.invm[i];
+    const Vec3 a{g_.x + p_.ex[i] * im, g_.y + p_.ey[i] * im, g_.z + p_.ez[i] * im};
+    const Vec3 v0{p_.vx[i], p_.vy[i], p_.vz[i]};
+    const Vec3 x0{p_.px[i], p_.py[i], p_.pz[i]};
+    const Vec3 x1{x0.x + T * (v0.x + 0.5 * T * a.x), x0.y + T * (v0.y + 0.5 * T * a.y),
+                  x0.z + T * (v0.z + 0.5 * T * a.z)};
+    p_.px[i] = x1.x; p_.py[i] = x1.y; p_.pz[i] = x1.z;
+    p_.vx[i] = v0.x + T * a.x; p_.vy[i] = v0.y + T * a.y; p_.vz[i] = v0.z + T * a.z;
+    if (np) {
+      const int32_t s = p_.slot[i];
+      if ((s < np && x1.z >= planes_[s]) || (s > 0 && x1.z < planes_[s - 1])) {
+        const int32_t sn = slot_of(x1.z, false);
+        record_crossings(crossings, i, s, sn, x0, v0, a, t0, T);
+        p_.slot[i] = sn;
+      }
+    }
+  }
+}
+
+template <LawKind L>
+void System::interval_multirate(int64_t n) {
+  build_groups<L>(n);
+  int64_t small = 0;
+  for (int64_t s = 0; s < n && !members_.empty();) {
+    const int64_t k = safe_jump(n - s);
+    if (k >= 2) {  // contact-free stretch of the groups: one exact free-flight step
+      free_flight_members(k, step_ + s);
+      s += k;
+      continue;
+    }
+    const int64_t idx = step_ + s;
+    kick_drift_members(idx);
+    compute_forces<L>(idx);
+    kick_members_and_all(false);
+    ++s;
+    ++small;
+  }
+  store_history();
+  free_flight(n);
+  lists_valid_ = false;  // the pair lists now hold the groups, not a Verlet list
+  stats_.small_updates += small * int64_t(members_.size());
+  stats_.free_updates += int64_t(p_.size() - members_.size());
+}
+
+template <LawKind L>
+void System::advance_impl(int64_t nsteps, bool multirate) {
+  update_pair_tables();
+  int64_t left = nsteps;
+  while (left > 0) {
+    // intervals are aligned to multiples of nflight steps, so the cut does not depend on how
+    // the caller splits an advance
+    const int64_t into = step_ % nflight_;
+    const int64_t n = std::min(left, nflight_ - into);
+    insert_pending();
+    if (multirate) interval_multirate<L>(n);
+    else interval_global<L>(n);
+    step_ += n;
+    left -= n;
+    ++stats_.intervals;
+    stats_.steps += n;
+    check_finite();
+    remove_escaped();
+  }
+}
+
+void System::advance_steps(int64_t nsteps, bool multirate) {
+  if (!(h_ > 0)) throw std::invalid_argument("set_stepping must be called before advance");
+  if (law_ == LawKind::Linear) advance_impl<LawKind::Linear>(nsteps, multirate);
+  else advance_impl<LawKind::HertzMindlin>(nsteps, multirate);
+}
+
+}  // namespace powderstream::dem

@@ -1,0 +1,336 @@
+// SPDX-License-Identifier: GPL-3.0-or-later
+// The DEM system of the powder: spheres, walls, contact laws, time stepping, recorders.
+//
+// Storage: structure of arrays (Particles), capacity grown geometrically on insertion, no
+// allocation in a time step; removal swaps the last particle into the hole and keeps the
+// stable `id`. Contact history (the tangential spring) lives in hash maps keyed by the
+// ordered pair of ids, so it survives re-ordering; during an interval it is held inline in
+// the pair lists and written back at the interval end (or at a list rebuild).
+//
+// Time: an integer step counter times the contact step h (exact, reproducible). Time is cut
+// into intervals of `nflight` steps (the flight step H = nflight h); insertion, removal and
+// the multi-rate grouping happen at interval boundaries, in both stepping modes, so the
+// global small-step run and the multi-rate run see the same events (DESIGN section 3).
+//
+// Two stepping modes share the force kernels:
+//  * global: every particle takes every small step h (velocity Verlet); contacts from a
+//    Verlet list (cut-off r_i + r_j + skin) rebuilt when the accumulated maximum
+//    displacement exceeds skin/2 (the standard LAMMPS/YADE criterion);
+//  * multi-rate: at each interval start a look-ahead finds every pair that could touch
+//    within H (bounded approach speed, see System::build_groups); those particles and the
+//    components they form advance with h over H; all others take one exact free-flight step
+//    x += v H + a H^2/2, v += a H (velocity Verlet is exact for constant acceleration, so
+//    both modes agree to round-off in free flight).
+#pragma once
+#include <cstdint>
+#include <stdexcept>
+#include <string>
+#include <unordered_map>
+#include <utility>
+#include <vector>
+
+#include "dem/contact_laws.hpp"
+#include "dem/vec3.hpp"
+
+namespace powderstream::dem {
+
+// An unstable or inconsistent run; the Python layer turns it into SimulationError.
+class SimulationError : public std::runtime_error {
+ public:
+  using std::runtime_error::runtime_error;
+};
+
+// Structure of arrays of the spheres.
+struct Particles {
+  std::vector<double> px, py, pz;  // position [m]
+  std::vector<double> vx, vy, vz;  // velocity [m/s]
+  std::vector<double> wx, wy, wz;  // angular velocity [rad/s]
+  std::vector<double> ax, ay, az;  // contact acceleration F_c/m of the last force evaluation [m/s^2]
+  std::vector<double> bx, by, bz;  // contact angular acceleration T_c/I [rad/s^2]
+  std::vector<double> ex, ey, ez;  // external force (coupling: drag) [N]
+  std::vector<double> rad, mass, invm, invI;  // [m], [kg], [1/kg], [1/(kg m^2)]
+  std::vector<int32_t> mat, ncoll, nwall, slot;  // material, collision counters, plane slot
+  std::vector<int64_t> id;
+  std::size_t size() const { return id.size(); }
+  void push(int64_t pid, Vec3 x, Vec3 v, Vec3 w, double r, double m, int material, int32_t s);
+  void swap_remove(std::size_t i);
+  void reserve(std::size_t n);
+};
+
+struct Wall {
+  enum Kind : int { Plane = 0, Sdf = 1 };
+  Kind kind = Plane;
+  std::string name;
+  int material = 0;        // index in the material table (a wall material)
+  bool absorbing = false;  // true: particles touching it are removed (deposited), no force
+  // plane: points x with (x - point).normal = 0, particles on the +normal side
+  Vec3 point, normal;
+  // signed-distance field on a regular grid, C order values[(i*ny + j)*nz + k], negative
+  // inside the solid; trilinear value and gradient
+  Vec3 origin;
+  double hx = 0, hy = 0, hz = 0;
+  int nx = 0, ny = 0, nz = 0;
+  std::vector<double> values;
+  // Lipschitz constant of the wall distance used by the look-ahead: 1 for a plane; the
+  // trilinear interpolant of 1-Lipschitz samples has |grad| <= sqrt(3).
+  double lipschitz = 1.0;
+  // distance [m] from x to the wall surface (signed, > 0 on the particle side) and the unit
+  // normal pointing from the wall into the particle side.
+  double distance(Vec3 x, Vec3* n, double* gmag = nullptr) const;
+  // A cheap lower bound of distance(x) (-inf: none, evaluate). SDF: outside the sampled box
+  // the extension is value(clamped point) + |x - clamped|, and the clamped point lies on every
+  // face x is outside of, so distance >= |x - clamped| + max over those faces of the face
+  // minimum (face_min, computed once).
+  double lower_bound(Vec3 x) const;
+  double face_min[6] = {0, 0, 0, 0, 0, 0};  // x-, x+, y-, y+, z-, z+ minima of the samples
+};
+
+struct CollisionEvent {
+  double t;       // [s]
+  Vec3 pos;       // [m] contact point
+  double vn;      // [m/s] relative normal approach speed at the first touch
+  int64_t id1, id2;
+};
+struct WallEvent {
+  double t;
+  Vec3 pos;
+  double vn;
+  int64_t id;
+  int32_t wall;
+};
+struct Crossing {
+  int32_t plane;
+  double t;
+  Vec3 pos, vel;
+  double radius;
+  int32_t ncoll;  // collisions the particle had before the crossing (> 0: collided)
+  int64_t id;
+};
+struct Removal {
+  double t;
+  int32_t boundary;  // 0..5 box faces x-, x+, y-, y+, z-, z+; 6 + w for wall w
+  int64_t id;
+  Vec3 pos, vel;
+  double radius;
+  int32_t ncoll;
+};
+struct Pending {
+  double t;
+  Vec3 pos, vel;
+  double radius;
+  int material;
+};
+
+struct Stats {
+  int64_t steps = 0;          // small steps advanced (time / h)
+  int64_t intervals = 0;      // flight intervals
+  int64_t small_updates = 0;  // particle updates with the small step h
+  int64_t free_updates = 0;   // particle free-flight updates with the flight step H
+  int64_t rebuilds = 0;       // Verlet-list rebuilds (global mode)
+  int64_t group_iterations = 0;  // look-ahead fixed-point iterations (multi-rate)
+  int64_t inserted = 0;
+  int64_t removed = 0;
+  int64_t contacts_pp = 0;  // particle-particle contact events
+  int64_t contacts_pw = 0;  // particle-wall contact events
+  int64_t insertion_wall_fixes = 0;  // insertions moved out of an interpolated wall overlap
+};
+
+// Uniform cell list over the occupied cells only: particles sorted by the linear key
+// (iz, iy, ix) of their cell, ties by index (a unique, deterministic order). Memory ~ particles,
+// not domain volume (most cells of a dilute stream are empty); buffers are reused.
+//  * for_each_pair: every pair of particles in the same or adjacent cells, once, by a merge
+//    join over the sorted keys (half stencil: the same x-row and four rows above; one
+//    monotone pointer per row, no hashing): O(particles + cells).
+//  * visit: particles in the cells overlapping a box (hash from key to cell, built lazily).
+// The cell size is rounded up to a 2^(1/8) ladder and the origin to a multiple of it, so that
+// from one build to the next the cells rarely change and the previous order is nearly sorted:
+// it is re-sorted by insertion (O(n) when nearly sorted; std::sort beyond a budget).
+// Rows are padded by 2 cells in x and y so that ix - 1 or iy - 1 never aliases another row.
+class CellGrid {
+ public:
+  void build(const double* x, const double* y, const double* z, std::size_t n, double cell);
+  template <class F>
+  void for_each_pair(F&& f) const;
+  template <class F>
+  void visit(Vec3 lo, Vec3 hi, F&& f) const;
+  double cell() const { return cell_; }
+
+ private:
+  int64_t lookup(uint64_t key) const;
+  void build_hash() const;
+  double cell_ = 1, inv_ = 1, ox_ = 0, oy_ = 0, oz_ = 0;
+  int64_t nx_ = 0, ny_ = 0, nz_ = 0;  // padded row lengths (nx_, ny_) and layers
+  int64_t ix0_ = 0, iy0_ = 0, iz0_ = 0;
+  std::vector<std::pair<uint64_t, int32_t>> kv_;
+  std::vector<int32_t> order_;
+  std::vector<uint64_t> ckey_;
+  std::vector<int32_t> cstart_;  // size ncells + 1
+  mutable std::vector<int32_t> table_;
+  mutable bool hashed_ = false;
+  mutable uint64_t mask_ = 0;
+  mutable int shift_ = 0;
+};
+
+class System {
+ public:
+  System(LawKind law, Vec3 gravity, double shear_ratio);
+
+  // --- set-up -------------------------------------------------------------------------
+  int add_material(const Material& m);  // particle or wall material (rigid: youngs = inf)
+  int add_plane(Vec3 point, Vec3 normal, int material, bool absorbing, const std::string& name);
+  int add_sdf(Vec3 origin, Vec3 spacing, int nx, int ny, int nz, std::vector<double> values,
+              int material, bool absorbing, const std::string& name);
+  void set_box(Vec3 lo, Vec3 hi);
+  void set_planes(std::vector<double> z);
+  // contact step h [s], steps per flight interval, Verlet skin [m] (global mode), the overlap
+  // fraction of the smaller radius that stops the run as unstable
+  void set_stepping(double h, int64_t nflight, double skin, double max_overlap);
+  // Optional tighter safety factor on the energy bound of the multi-rate look-ahead.
+  void set_energy_safety(double s) { energy_safety_ = s; }
+  // Particle-particle contacts on (default) or off (coupling mode two_way: walls only).
+  void set_particle_contacts(bool on) { pp_contacts_ = on; lists_valid_ = false; }
+  bool particle_contacts() const { return pp_contacts_; }
+
+  // --- particles ----------------------------------------------------------------------
+  std::vector<int64_t> add_spheres(std::size_t n, const double* pos, const double* vel,
+                                   const double* omega, const double* radius,
+                                   const int32_t* material);
+  // Queue insertions at absolute times t [s]; inserted at the first interval boundary at or
+  // after t, moved there by the exact free flight under gravity (see insert_pending).
+  void schedule(std::size_t n, const double* t, const double* pos, const double* vel,
+                const double* radius, const int32_t* material);
+  void set_external_force(std::size_t n, const double* f);
+
+  // --- stepping -------------------------------------------------------------------------
+  void advance_steps(int64_t nsteps, bool multirate);
+
+  // --- state ----------------------------------------------------------------------------
+  const Particles& particles() const { return p_; }
+  Particles& particles_mut() { return p_; }
+  double time() const { return double(step_) * h_; }
+  int64_t step() const { return step_; }
+  double h() const { return h_; }
+  int64_t nflight() const { return nflight_; }
+  const Stats& stats() const { return stats_; }
+  const std::vector<Wall>& walls() const { return walls_; }
+  const std::vector<Material>& materials() const { return mats_; }
+  LawKind law() const { return law_; }
+  std::size_t pending() const { return pend_.size() - pend_next_; }
+  double next_pending_time() const;
+  int64_t injected() const { return injected_; }
+  const std::vector<int64_t>& removed_per_boundary() const { return removed_by_; }
+
+  std::vector<CollisionEvent> collisions;
+  std::vector<WallEvent> wall_events;
+  std::vector<Crossing> crossings;
+  std::vector<Removal> removals;
+
+  // Kinetic energy (translation + rotation) [J] and linear momentum [kg m/s], for tests.
+  double kinetic_energy() const;
+  Vec3 momentum() const;
+  // Elastic energy stored in the active contacts [J].
+  double contact_energy() const;
+  std::size_t active_contacts() const { return pp_hist_.size() + pw_hist_.size(); }
+
+ private:
+  struct PairEntry {
+    int32_t i, j;
+    bool active;
+    Spring s;
+    uint64_t key;
+  };
+  struct WallEntry {
+    int32_t i, w;
+    bool active;
+    Spring s;
+    uint64_t key;
+  };
+
+  template <LawKind L>
+  void advance_impl(int64_t nsteps, bool multirate);
+  template <LawKind L>
+  void interval_global(int64_t n);
+  template <LawKind L>
+  void interval_multirate(int64_t n);
+  template <LawKind L>
+  void build_groups(int64_t n);
+  template <LawKind L>
+  void compute_forces(int64_t step_index);
+  template <LawKind L>
+  double stored_energy_pair(int32_t i, int32_t j, const Spring& s) const;
+  template <LawKind L>
+  double stored_energy_wall(int32_t i, int32_t w, const Spring& s) const;
+
+  void rebuild_verlet();
+  void load_history();
+  void store_history();
+  void kick_drift_all(int64_t step_index);
+  void kick_drift_members(int64_t step_index);
+  void kick_members_and_all(bool all);
+  void free_flight(int64_t n);
+  int64_t safe_jump(int64_t remaining) const;
+  void free_flight_members(int64_t k, int64_t step_index);
+  void insert_pending();
+  void remove_escaped();
+  void check_finite() const;
+  void update_pair_tables();
+  void refresh_members();
+  void merge_thread_crossings();
+  void record_crossings(std::vector<Crossing>& out, int32_t i, int32_t s_old, int32_t s_new,
+                        Vec3 x0, Vec3 v0, Vec3 a0, double t0, double dt) const;
+  int32_t slot_of(double z, bool strict) const;
+  [[noreturn]] void unstable(int64_t step_index, int64_t pid, const std::string& what) const;
+
+  static uint64_t pp_key(int64_t a, int64_t b) {
+    return a < b ? (uint64_t(a) << 32) | uint64_t(b) : (uint64_t(b) << 32) | uint64_t(a);
+  }
+  static uint64_t pw_key(int64_t a, int32_t w) { return (uint64_t(a) << 12) | uint64_t(w); }
+
+  LawKind law_;
+  Vec3 g_;
+  double shear_ratio_;
+  double h_ = 0.0;
+  int64_t nflight_ = 1;
+  double skin_ = 0.0;
+  double max_overlap_ = 0.05;
+  double energy_safety_ = 0.25;
+  bool pp_contacts_ = true;
+
+  std::vector<Material> mats_;
+  std::vector<PairTable> table_;  // nmat x nmat
+  bool tables_dirty_ = true;
+  std::vector<Wall> walls_;
+  bool has_box_ = false;
+  Vec3 box_lo_, box_hi_;
+  std::vector<double> planes_;
+
+  Particles p_;
+  int64_t next_id_ = 0;
+  int64_t step_ = 0;
+  int64_t injected_ = 0;
+  std::vector<int64_t> removed_by_;  // 6 box faces + walls
+  std::vector<Pending> pend_;
+  std::size_t pend_next_ = 0;
+
+  // contact history between intervals
+  std::unordered_map<uint64_t, Spring> pp_hist_, pw_hist_;
+  // current pair lists and the particles they touch
+  std::vector<PairEntry> pairs_;
+  std::vector<WallEntry> wpairs_;
+  std::vector<int32_t> members_;
+  std::vector<uint8_t> is_member_;
+  bool lists_valid_ = false;  // global mode Verlet list valid for the current particle order
+  double disp_ = 0.0;         // [m] accumulated max displacement since the last rebuild
+  double margin_ = 0.0;       // [m] look-ahead margin of the current interval
+  CellGrid grid_;
+
+  // multi-rate work arrays (sized to the particle count, reused)
+  std::vector<double> dev_;    // velocity-deviation bound D_i [m/s]
+  std::vector<int32_t> uf_;    // union-find parent
+  std::vector<double> acc_;    // per-root accumulators
+  std::vector<std::vector<Crossing>> tbuf_;
+
+  Stats stats_;
+};
+
+}  // namespace powderstream::dem
