@@ -32,6 +32,7 @@ app = typer.Typer(
     help="Four-way coupled DEM-CFD simulation of the DED powder stream.",
     no_args_is_help=True,
     add_completion=False,
+    rich_markup_mode=None,  # help texts carry units in brackets ("[m/s]"), not rich markup
     pretty_exceptions_enable=False,
 )
 
