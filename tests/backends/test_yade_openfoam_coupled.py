@@ -1,0 +1,245 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""yade-openfoam backend, coupled runs: YADE 2023.02a + powderstreamFoam (OpenFOAM v1912) over
+MPI. Skipped, with the reason, when the stack of scripts/install-yade-openfoam.sh is absent
+(CI does not install it: see docs/backends/yade-openfoam.md). About 6 s per run on 2 cores.
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import warnings
+
+import numpy as np
+import pytest
+
+from powderstream.backends.yade_openfoam import stack
+from powderstream.backends.yade_openfoam.verification import (
+    SphereSetup,
+    fluid_momentum,
+    run_sphere,
+)
+from powderstream.errors import SimulationError
+
+warnings.filterwarnings("ignore", module="foamlib")
+OK, WHY = stack.stack_available()
+pytestmark = pytest.mark.skipif(not OK, reason=f"YADE + OpenFOAM stack not installed: {WHY}")
+
+
+@pytest.fixture(scope="module")
+def yof():
+    return stack.find_stack()
+
+
+@pytest.fixture(scope="module")
+def sphere_runs(yof, tmp_path_factory):
+    base = tmp_path_factory.mktemp("sphere")
+    setup = SphereSetup()
+    return setup, {k: run_sphere(yof, setup, base / f"k{k}", k) for k in (1, 2)}
+
+
+def test_single_sphere_relaxes_as_stokes(sphere_runs):
+    """A sphere released at rest in uniform flow, Stokes drag (paper eq. 3), through the full
+    FoamCoupling exchange (YADE positions -> our solver's cell search, interpolation and drag ->
+    force back to YADE). Reference: u_p(t) = u_f (1 - exp(-t/tau_p)), tau_p = rho_p d^2/(18 mu)
+    (DESIGN section 9); d = 50 um, rho_p = 1000 kg/m^3, tau_p = 6.2 ms, 100 CFD steps of 0.1 ms.
+    Tolerances, as a fraction of the slip u_f - u_p0 = 1 m/s:
+    - 1e-2 against the analytic law: the explicit exchange holds each force over one CFD step
+      h; its solution (1 - h/tau)^n departs from exp(-nh/tau) by at most about (h/tau)/(2e)
+      = 0.3 % (h/tau = 1.6 %); measured 0.21 %;
+    - 3e-3 against that explicit solution: what is left is the reaction's local slow-down of the
+      gas in the host cell (paper eq. 4; the gas cell holds 25x the particle's mass, its
+      momentum is carried off in ~1 ms); measured 0.12 %."""
+    setup, runs = sphere_runs
+    tr = runs[1]["trace"]
+    t, u = tr[:, 0], tr[:, 5]
+    assert len(t) == setup.steps and np.all(tr[:, 1] == 0)
+    assert np.max(np.abs(u - setup.analytic(t))) < 1e-2 * setup.u_gas
+    assert np.max(np.abs(u - setup.discrete(t))) < 3e-3 * setup.u_gas
+    assert runs[1]["openfoam"]["terminated_cleanly"] is True
+    assert runs[1]["openfoam"]["exchanges"] == setup.steps
+
+
+def test_two_fluid_ranks_give_the_same_trajectory(sphere_runs):
+    """K = 2 (mesh split at x = 10 mm; the sphere crosses from rank 1's part into rank 2's at
+    t ~ 7 ms, so the owner search hands it over). A domain decomposition changes the pressure
+    solve only within its tolerance (1e-10 here): the trajectories agree to 1e-7 m/s and 1e-9 m
+    (measured 8e-11)."""
+    setup, runs = sphere_runs
+    a, b = runs[1]["trace"], runs[2]["trace"]
+    assert a.shape == b.shape
+    assert a[0, 2] < 10e-3 < a[-1, 2]
+    assert np.max(np.abs(a[:, 5:8] - b[:, 5:8])) < 1e-7
+    assert np.max(np.abs(a[:, 2:5] - b[:, 2:5])) < 1e-9
+    assert runs[2]["openfoam"]["fluid_ranks"] == 2
+
+
+def test_schiller_naumann_drag_law(yof, tmp_path):
+    """The same relaxation with drag = schiller_naumann: F = 3 pi mu d (1 + 0.15 Re_p^0.687)
+    (u_f - u_p) (Schiller & Naumann 1933; Clift, Grace & Weber 1978, table 5.2). Reference: the
+    explicit-exchange recursion of that law (force of each exchange held one CFD step);
+    tolerance 3e-3 of the slip (the reaction's slow-down of the host cell, as for Stokes;
+    measured below that). The Stokes law would be 9 % off: the test tells the laws apart."""
+    setup = SphereSetup(drag_law="schiller_naumann")
+    r = run_sphere(yof, setup, tmp_path / "sn", 1)
+    t, u = r["trace"][:, 0], r["trace"][:, 5]
+    assert np.max(np.abs(u - setup.explicit(t))) < 3e-3
+    assert np.max(np.abs(u - SphereSetup().analytic(t))) > 3e-2
+
+
+def test_momentum_exchange_is_exact_in_a_closed_box(yof, tmp_path):
+    """Closed periodic box (no inflow or outflow): what the sphere gains, the gas loses
+    (paper eq. 4: the reaction -F/(V_c rho_f) in the host cell, over the same interval as YADE
+    holds F). Total momentum must be conserved to the pressure solve's tolerance and the
+    written precision (10 digits): |dP_gas + dP_particle| <= 1e-6 |dP_particle| (measured
+    5e-9), in all three components."""
+    setup = SphereSetup(periodic=True, diameter=200e-6, steps=50)
+    r = run_sphere(yof, setup, tmp_path / "box", 1)
+    d = r["case_dir"]
+    p0 = fluid_momentum(d, setup.rho_gas, 1e-9, "0")
+    end = [p.name for p in d.iterdir() if p.is_dir() and p.name not in ("0",)
+           and p.name[0].isdigit()]
+    assert len(end) == 1
+    p1 = fluid_momentum(d, setup.rho_gas, 1e-9, end[0])
+    v_end = np.load(d / "yade_out" / "records.npz")["final_velocity"][0]
+    dp_particle = setup.mass * v_end
+    assert dp_particle[0] > 0
+    assert np.all(np.abs((p1 - p0) + dp_particle) <= 1e-6 * np.abs(dp_particle[0]))
+
+
+def test_particle_outside_the_mesh_does_not_deadlock(yof, tmp_path):
+    """A sphere outside the fluid mesh (x = 25 mm, mesh ends at 20 mm) that YADE does not
+    remove: with FoamCoupling alone nobody would own it and YADE would wait for itself. Our
+    solver's local rank 0 answers with a zero force: the run completes, that sphere stays at
+    rest exactly, and the solver counts it at every exchange. K = 2."""
+    setup = SphereSetup(lost_particle=True, steps=20)
+    r = run_sphere(yof, setup, tmp_path / "lost", 2, timeout=120)
+    lost = r["trace"][r["trace"][:, 1] == 1]
+    assert len(lost) == setup.steps
+    assert np.all(lost[:, 5:8] == 0.0) and np.all(lost[:, 2] == 25e-3)
+    assert r["openfoam"]["particles_outside_mesh"] == setup.steps
+
+
+def _group_alive(pgid: int) -> bool:
+    try:
+        os.killpg(pgid, 0)
+    except ProcessLookupError:
+        return False
+    return True
+
+
+def test_a_dying_rank_stops_the_job_and_keeps_the_logs(yof, tmp_path):
+    """The solver dies at start (its couplingProperties removed): OpenFOAM's fatal error aborts
+    MPI_COMM_WORLD, the launcher reports a SimulationError naming the log, and no process of the
+    job is left (checked by process group)."""
+    from pathlib import Path
+
+    from powderstream.backends.yade_openfoam.foamcase import build_mesh, write_dictionaries
+
+    setup = SphereSetup(steps=5)
+    d = tmp_path / "dies"
+    spec = setup.foam_spec(1)
+    write_dictionaries(spec, d)
+    build_mesh(spec, d, yof.utility_environment())
+    setup.yade_config().write(d)
+    (d / "constant" / "couplingProperties").unlink()
+    seen = {}
+    real_popen = subprocess.Popen
+
+    def spy(*a, **k):
+        p = real_popen(*a, **k)
+        seen["pgid"] = p.pid
+        return p
+
+    subprocess.Popen = spy
+    try:
+        with pytest.raises(SimulationError, match="log"):
+            stack.run_mpmd(stack.mpmd_command(yof, Path("yade/yade_driver.py"), 1), d,
+                           yof.environment(), d / "log.run", timeout=60)
+    finally:
+        subprocess.Popen = real_popen
+    assert (d / "log.run").stat().st_size > 0
+    assert not _group_alive(seen["pgid"])
+
+
+def _run_mismatched(yof, d, foam_steps: int, yade_steps: int, timeout: float):
+    """Run the sphere set-up with a different number of exchanges on the two sides; return the
+    job's process group id (the exception propagates)."""
+    from pathlib import Path
+
+    from powderstream.backends.yade_openfoam.foamcase import build_mesh, write_dictionaries
+
+    setup = SphereSetup(steps=foam_steps)
+    spec = setup.foam_spec(1)
+    write_dictionaries(spec, d)
+    build_mesh(spec, d, yof.utility_environment())
+    cfg = setup.yade_config()
+    cfg.cfd_steps = yade_steps
+    cfg.write(d)
+    seen = {}
+    real_popen = subprocess.Popen
+
+    def spy(*a, **k):
+        p = real_popen(*a, **k)
+        seen["pgid"] = p.pid
+        return p
+
+    subprocess.Popen = spy
+    try:
+        stack.run_mpmd(stack.mpmd_command(yof, Path("yade/yade_driver.py"), 1), d,
+                       yof.environment(), d / "log.run", timeout=timeout)
+    finally:
+        subprocess.Popen = real_popen
+        the_pgid[0] = seen.get("pgid")
+
+
+the_pgid = [None]
+
+
+def test_more_dem_exchanges_than_cfd_steps_fail_clearly(yof, tmp_path):
+    """YADE makes 10 exchanges, the solver 3 steps: the solver's terminate broadcast receives a
+    particle count instead of 10, reports the disagreement as a fatal error, and the job ends
+    with a SimulationError; no process is left."""
+    with pytest.raises(SimulationError):
+        _run_mismatched(yof, tmp_path / "m", 3, 10, timeout=60)
+    assert "disagree" in (tmp_path / "m" / "log.run").read_text()
+    assert not _group_alive(the_pgid[0])
+
+
+def test_a_hung_job_is_killed_at_the_timeout(yof, tmp_path):
+    """The solver expects 30 exchanges, YADE makes 3 and exits: the solver would wait forever
+    for the next broadcast (nothing in FoamCoupling checks that the sides agree). The launcher
+    stops the job at the timeout, with its whole process group."""
+    with pytest.raises(SimulationError, match="timed out"):
+        _run_mismatched(yof, tmp_path / "h", 30, 3, timeout=20)
+    assert not _group_alive(the_pgid[0])
+
+
+@pytest.mark.slow
+def test_small_jet_end_to_end(tmp_path):
+    """The whole path for a Case: translation, mesh with the nozzle cut out and the outlets as
+    fixed-velocity patches (flux exact), MPMD run on 2 fluid ranks, results mapped. Checks are
+    exact book-keeping: the outlet fluxes equal the case's flows (sum U.S over the outlet faces,
+    relative 1e-12); every injector event up to the last exchange entered the run, the rest is
+    counted as not yet inserted; injected = in flight + left + deposited (integers)."""
+    from powderstream.backends import yade_openfoam
+    from powderstream.case import Case
+
+    case = Case.model_validate({"domain": {
+        "z_max": "14 mm", "substrate": {"standoff": "14 mm"},
+        "grid": {"spacing": "0.5 mm", "grading": "graded", "coarse_spacing": "1 mm",
+                 "growth": 1.2}}})
+    s = yade_openfoam.run(case, tmp_path / "jet", fluid_ranks=2, end_time=5e-5, timeout=600,
+                          progress=False, gas_start=False)
+    assert s["complete"] is True
+    mb = s["mass_balance"]
+    assert mb["balanced"] is True and mb["injected"] > 0
+    events = np.load(tmp_path / "jet" / "yade-openfoam" / "yade" / "insertion.npz")["time"]
+    assert mb["injected"] + mb["not_yet_inserted"] == len(events)
+    from powderstream.backends.yade_openfoam.foamcase import _patch_face_areas
+    from powderstream.nozzle import Nozzle
+
+    areas = _patch_face_areas(tmp_path / "jet" / "yade-openfoam", None, None)
+    for o in Nozzle.from_case(case).outlets:
+        u = np.asarray(s["mesh"]["outlet_velocity"][o.name])
+        assert -(areas[o.name] @ u).sum() == pytest.approx(o.volumetric_flow, rel=1e-12)
