@@ -1,0 +1,135 @@
+// SPDX-License-Identifier: GPL-3.0-or-later
+// Incompressible laminar Navier-Stokes on the staggered grid of grid.hpp, PISO coupling.
+//
+// Equations (paper eqs. 1-2, DESIGN section 4), kinematic pressure p [m^2/s^2]:
+//   div u = 0,   du/dt + div(u u) = -grad p + nu lap u + f.
+// Space: finite volumes on the MAC grid, second order: linear interpolation (central
+// differences, "Gauss linear" in OpenFOAM terms) for the convective fluxes, two-point
+// gradients for the viscous fluxes, conservative form, graded-grid weights.
+// Time (PISO, Issa 1986, as icoFoam): the momentum equation of a face, implicit Euler,
+//   a_P u = u^n/dt + f + nu sum_nb w_nb u_nb - div(u u) - grad p = H(u) - grad p,
+// a_P = 1/dt + nu sum_nb w_nb (the viscous diagonal; a neighbour inside a solid counts twice,
+// the no-slip mirror). The predictor evaluates U~ = H(u^n)/a_P with the old pressure; each of
+// the correctors (default 2) re-evaluates U~ = H(u)/a_P with the latest velocity (PISO's H
+// step, convection explicit with the latest field), solves
+//   div(grad p / a_P) = div U~   (zero normal gradient on walls/outlets, Dirichlet total
+// pressure on free boundaries; the multigrid hierarchy is rebuilt only when dt changes), and
+// corrects u = U~ - grad p / a_P, divergence free to the solver tolerance. Converged, this is
+// implicit Euler; with m correctors each Fourier mode is amplified by
+//   G = (1/A) sum_{j<=m} J^j + J^(m+1),  A = dt a_P,  J = dt (viscous off-diagonal - convection)/A,
+// which is stable at any diffusion number for Courant numbers (sum over axes of |u| dt / h)
+// up to 1 for m = 1..3 and 0.8 beyond (the Python layer enforces it; tests/cfd/test_solver.py
+// checks it over the 3-D mode space). First order in time (as icoFoam's Euler), second order
+// in space. A transient dominated by viscosity (nu dt sum 4/h^2 >> 1) is damped more slowly than
+// by a converged implicit solve; the steady state does not depend on dt.
+#pragma once
+
+#include <array>
+#include <cstdint>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+#include "cfd/grid.hpp"
+#include "cfd/poisson.hpp"
+
+namespace powderstream::cfd {
+
+// Errors the Python layer turns into powderstream.errors.SimulationError.
+struct PressureError : std::runtime_error {
+  using std::runtime_error::runtime_error;
+};
+struct DivergenceError : std::runtime_error {
+  using std::runtime_error::runtime_error;
+};
+
+// Face flags (one byte per face per component, padded layout).
+enum FaceFlag : std::uint8_t {
+  kFixed = 1,    // velocity prescribed (wall, outlet, solid): never updated
+  kFreeBC = 2,   // normal face on a free boundary (Dirichlet total pressure)
+  kDup = 4,      // face n of a periodic axis, copy of face 0
+  kInside = 8,   // both neighbouring cells solid: holds the wall velocity for mirroring
+  // Tangential neighbour inside the solid: use the mirror value 2 u_wall - u_P (no-slip at the
+  // solid face). Tangential axes of component c: t0 = (c+1)%3, t1 = (c+2)%3.
+  kMirT0Lo = 16,
+  kMirT0Hi = 32,
+  kMirT1Lo = 64,
+  kMirT1Hi = 128,
+};
+
+struct FlowParams {
+  double nu = 1.343e-5;        // [m^2/s] kinematic viscosity
+  double courant = 0.5;        // [-] max sum_d |u_d| dt / h_d
+  double diffusion = 0.5;      // [-] unused (kept for the binding; the viscous term is implicit)
+  double max_dt = 1e-5;        // [s] upper bound of the time step
+  int correctors = 2;          // PISO correctors (>= 1; 2 as icoFoam and the paper)
+  double p_tol = 1e-6;         // relative residual of the pressure solve
+  int p_max_iter = 500;        // CG iterations per solve
+  // [m^2/s^2] kinematic total pressure p0 of each free side (x-, x+, y-, y+, z-, z+)
+  std::array<double, 6> p0 = {0.0, 0.0, 0.0, 0.0, 0.0, 0.0};
+  double speed_limit = 1e30;   // [m/s] a speed above this counts as divergence
+};
+
+struct StepInfo {
+  double dt = 0.0;
+  double change = 0.0;  // max |u^{n+1} - u^n| / max |u^{n+1}| over the unknown faces
+  std::vector<int> iterations;
+  std::vector<double> residuals;
+  // Wall time [s] of the parts of the step (diagnostics for the benchmarks).
+  double t_momentum = 0.0, t_pressure = 0.0, t_correct = 0.0, t_total = 0.0;
+};
+
+class Flow {
+ public:
+  // side kinds in order x-, x+, y-, y+, z-, z+ (Side), wall velocities [m/s] per side;
+  // solid: (nz, ny, nx) contiguous, nonzero = solid.
+  Flow(Grid g, FlowParams prm, std::array<int, 6> sides,
+       std::array<std::array<double, 3>, 6> wall_velocity, const std::vector<std::uint8_t>& solid);
+
+  StepInfo step(double dt);   // dt <= 0: from the Courant / upper-bound rule (see flow.cpp)
+  double stable_dt() const;   // the rule at the current velocity
+  double next_dt() const;     // the step that step(0) takes (stable_dt with hysteresis)
+  double current_dt() const { return coef_dt_; }  // dt of the current pressure matrix
+  void set_current_dt(double dt);  // rebuild a_P and the pressure matrix for dt (restarts)
+  void set_wall_velocity(int side, std::array<double, 3> v);
+  void finalize_fixed();      // after the fixed face values were written from outside
+  std::vector<double> divergence() const;  // (nz,ny,nx) [1/s]
+
+  Grid g;
+  FlowParams prm;
+  std::array<int, 6> sides;
+  std::array<std::array<double, 3>, 6> wall_vel;
+  std::vector<double> vel[3];   // u, v, w (padded)
+  std::vector<double> old[3];   // state at the start of the step (restored on failure)
+  std::vector<double> base[3];  // u^n + dt f at the faces
+  std::vector<double> til[3];   // U~
+  std::vector<double> p, p_old, phi, rhs, pb, extra;
+  std::vector<double> force;    // (nz, ny, nx, 3) cell-centred body force [m/s^2]
+  std::vector<std::uint8_t> solid;  // padded
+  std::vector<std::uint8_t> flag[3];
+  Poisson poisson;
+  double time = 0.0;
+  long steps = 0;
+  std::size_t bytes() const;
+  double* iap_view(int c) { return iap[c].data(); }  // 1/a_P [s] (diagnostics)
+
+ private:
+  std::vector<double> h[3], ih[3], id[3], tw[3];  // per axis, index i+1 (i = -1..n)
+  std::vector<double> phib_;  // p_b in the ghost slots of free boundaries
+  std::vector<double> iap[3];  // 1 / a_P of each face [s]
+  double coef_dt_ = -1.0;      // dt of the current a_P and pressure coefficients
+  void build_ap(double dt);
+  bool active[3];  // axis with more than one cell or not periodic
+  void build_flags();
+  void build_poisson();
+  void fill_ghosts(std::vector<double>* v);
+  void face_forces(double dt);
+  void hop(double dt);
+  void free_bc_pressure();
+  double assemble_rhs(double dt);  // returns the residual-normalisation floor
+  void correct(const std::vector<double>& ph);
+  int n(int a) const { return a == 0 ? g.nx : (a == 1 ? g.ny : g.nz); }
+  long stride(int a) const { return a == 0 ? 1 : (a == 1 ? g.sy : g.sz); }
+};
+
+}  // namespace powderstream::cfd

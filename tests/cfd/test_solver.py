@@ -1,0 +1,210 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""Unit tests of the gas solver: pressure solver, stability claim, conservation, persistence,
+determinism and bad input."""
+
+import numpy as np
+import pytest
+
+from powderstream._core import _cfd, _common
+from powderstream.cfd import FlowSolver, Grid, graded_faces
+from powderstream.cfd.solver import max_stable_courant
+from powderstream.errors import CaseError, SimulationError
+
+
+def _poisson(grid: Grid, sides, b, solid=None, tol=1e-10):
+    solid = np.zeros(grid.shape, np.uint8) if solid is None else solid.astype(np.uint8)
+    return _cfd.poisson_test(grid.x_faces, grid.y_faces, grid.z_faces, sides, solid, tol, 200,
+                             np.ascontiguousarray(b, dtype=float))
+
+
+@pytest.mark.parametrize("sides", [[0, 0, 0, 0, 0, 0], [1, 1, 0, 0, 0, 0], [2, 2, 2, 2, 0, 1]])
+def test_multigrid_pcg_converges_grid_independently(sides):
+    """MG-preconditioned CG for pure Neumann (walls), mixed Dirichlet/Neumann (free sides) and
+    periodic/mixed boundaries.
+
+    Uniform grids 16^3 and 32^3: the true residual ||b - A x|| reaches the requested 1e-10
+    relative, and the iteration count does not grow with the grid (at most +2; measured 9-11
+    up to 64^3, a multigrid property: plain CG would double). Graded grid (aspect ratio up to
+    5) with a solid block: converges to 1e-10 within 40 iterations (point smoothing degrades
+    with anisotropy, measured 17-26 on 18^3-30^3). Tolerance: the solver's own stopping
+    rule, checked on the recomputed residual."""
+    its = []
+    rng = np.random.default_rng(1)
+    for n in (16, 32):
+        g = Grid.uniform((0, 0, 0), (1, 1, 1), (n, n, n))
+        b = rng.standard_normal(g.shape)
+        if sides == [0, 0, 0, 0, 0, 0]:
+            b -= b.mean()  # compatible right-hand side of the Neumann problem
+        x, res, it, rel, conv, levels = _poisson(g, sides, b)
+        assert conv and levels >= 3
+        assert np.linalg.norm(res) <= 1.01e-10 * np.linalg.norm(b)
+        its.append(it)
+    assert its[1] <= its[0] + 2, its
+    n = 16
+    f = graded_faces(0.0, 1.0, 0.3, 0.7, 0.4 / n * 2, 2.0 / n * 2, 1.15)
+    g = Grid(f, f, f)
+    b = rng.standard_normal(g.shape)
+    solid = np.zeros(g.shape, bool)
+    solid[: g.nz // 3, g.ny // 3 : g.ny // 2, g.nx // 3 : g.nx // 2] = True
+    b[solid] = 0.0
+    if sides == [0, 0, 0, 0, 0, 0]:
+        b[~solid] -= b[~solid].mean()
+    x, res, it, rel, conv, levels = _poisson(g, sides, b, solid)
+    assert conv and it <= 40
+    assert np.linalg.norm(res) <= 1.01e-10 * np.linalg.norm(b)
+
+
+@pytest.mark.parametrize("correctors", [1, 2, 3, 4, 6, 8, 10])
+def test_piso_stability_region(correctors):
+    """The claim of cpp/cfd/flow.hpp: predictor + m correctors amplify a Fourier mode by
+    G = (1/A) sum_{j<=m} J^j + J^(m+1), A = 1 + D0 (D0 = nu dt sum 2/h^2, the implicit viscous
+    diagonal), J = (D0 cos-part - i Courant sin-part)/A, and |G| <= 1 (to 1e-12) for every 3-D
+    mode with Courant sum <= max_stable_courant(m), for diffusion numbers from 0 to 1000 (the
+    viscous term has no time-step limit). At m = 4 and Courant 1 a mode grows, hence the 0.8."""
+    xi = np.linspace(0, np.pi, 21)
+    X, Y, Z = np.meshgrid(xi, xi, xi, indexing="ij")
+
+    def gmax(C, D0, m):
+        off = sum((D0 / 3) * np.cos(q) - 1j * (C / 3) * np.sin(q) for q in (X, Y, Z))
+        A = 1 + D0
+        J = off / A
+        return np.abs(sum(J**j for j in range(m + 1)) / A + J ** (m + 1)).max()
+
+    c_max = max_stable_courant(correctors)
+    for C in (c_max, 0.5 * c_max, 0.1):
+        for D0 in (0.0, 0.1, 1.0, 10.0, 1000.0):
+            assert gmax(C, D0, correctors) <= 1 + 1e-12, (C, D0)
+    if correctors == 4:
+        assert gmax(1.0, 0.0, 4) > 1
+
+
+def test_courant_above_stability_limit_refused():
+    g = Grid.uniform((0, 0, 0), (1, 1, 1), (4, 4, 4))
+    with pytest.raises(CaseError, match="cfd.courant"):
+        FlowSolver(g, 0.01, correctors=4, courant=0.9)
+
+
+def _cavity(n=16, **kw):
+    g = Grid.uniform((0, 0, 0), (1, 1, 1), (n, n, n))
+    return FlowSolver(g, 0.01, wall_velocity={"y+": (1.0, 0.0, 0.0)}, max_timestep=1.0, **kw)
+
+
+def test_divergence_after_each_step_below_tolerance():
+    """3-D cavity from rest, 20 steps: after every step the discrete mass imbalance of the
+    cells, ||V div u||_2, is below 2x the pressure tolerance (1e-6) times the norm of the cell
+    sums of |face flux|, a bound of the solver's residual normalisation max(||b||, 1e-3 F)
+    since |b| <= F cell by cell (the factor 2 allows for F being taken on U~ inside the solver
+    and on u here)."""
+    s = _cavity(16)
+    vol = s.grid.cell_volumes()
+    for _ in range(20):
+        s.step()
+        fx, fy, fz = s.face_fluxes()
+        mag = (np.abs(fx[:, :, 1:]) + np.abs(fx[:, :, :-1]) + np.abs(fy[:, 1:]) + np.abs(fy[:, :-1])
+               + np.abs(fz[1:]) + np.abs(fz[:-1]))
+        assert np.linalg.norm(s.divergence() * vol) <= 2e-6 * np.linalg.norm(mag)
+
+
+def test_same_thread_count_bitwise_and_threads_close():
+    """Determinism (DESIGN 2): two runs with the same thread count are bit-identical; 1 vs 2
+    threads agree to 1e-9 of the lid speed (they differ only by the summation order of the
+    CG dot products, whose effect is bounded by the pressure tolerance 1e-10 used here)."""
+    out = []
+    for threads in (2, 2, 1):
+        _common.set_threads(threads)
+        s = _cavity(12, pressure_tolerance=1e-10)
+        for _ in range(10):
+            s.step()
+        out.append(np.array(s.u))
+    _common.set_threads(1)
+    assert np.array_equal(out[0], out[1])
+    assert np.abs(out[0] - out[2]).max() < 1e-9
+
+
+def test_save_load_continues_identically(tmp_path):
+    """A saved and reloaded state continues bit for bit like the uninterrupted run (with the
+    automatic step, whose hysteresis state is part of the saved state)."""
+    a = _cavity(8)
+    for _ in range(5):
+        a.step()
+    path = a.save(tmp_path / "gas.npz")
+    for _ in range(5):
+        a.step()
+    b = FlowSolver.load(path)
+    assert b.steps == 5
+    for _ in range(5):
+        b.step()
+    for name in ("u", "v", "w", "p"):
+        assert np.array_equal(getattr(a, name), getattr(b, name)), name
+    assert a.time == b.time
+
+
+def test_steady_start_reaches_criterion():
+    """run_steady stops when the relative change per step is below the tolerance (which must
+    lie above the pressure tolerance: the solve's residual leaves noise of that size per step)."""
+    g = Grid.uniform((0, 0, 0), (1, 1, 1 / 16), (16, 16, 1), periodic=(False, False, True))
+    s = FlowSolver(g, 0.05, wall_velocity={"y+": (1.0, 0.0, 0.0)}, max_timestep=1.0,
+                   pressure_tolerance=1e-9)
+    r = s.run_steady(tolerance=1e-6, max_steps=5000)
+    assert r.converged and r.change < 1e-6 and r.steps < 5000
+
+
+@pytest.mark.parametrize("value", [0.0, 1.5, -0.1, float("nan")])
+def test_bad_courant(value):
+    g = Grid.uniform((0, 0, 0), (1, 1, 1), (4, 4, 4))
+    with pytest.raises(CaseError, match="cfd.courant"):
+        FlowSolver(g, 0.01, courant=value)
+
+
+@pytest.mark.parametrize("value", [0, 11, 2.5])
+def test_bad_corrector_count(value):
+    g = Grid.uniform((0, 0, 0), (1, 1, 1), (4, 4, 4))
+    with pytest.raises(CaseError, match="cfd.piso_correctors"):
+        FlowSolver(g, 0.01, correctors=value)
+
+
+def test_odd_periodic_axis_refused():
+    g = Grid.uniform((0, 0, 0), (1, 1, 1), (5, 4, 4), periodic=(True, False, False))
+    with pytest.raises(CaseError, match="even number"):
+        FlowSolver(g, 0.01)
+
+
+def test_unconverged_pressure_keeps_state():
+    """A pressure solve that cannot reach its tolerance raises SimulationError naming the case
+    keys, and the fields stay those of the last good step."""
+    s = _cavity(8, pressure_tolerance=1e-14, pressure_max_iterations=1)
+    u0 = np.array(s.u)
+    with pytest.raises(SimulationError, match="cfd.pressure_max_iterations"):
+        s.step()
+    assert np.array_equal(np.array(s.u), u0) and s.steps == 0
+
+
+def test_diverging_run_stops_and_keeps_last_good_state():
+    """A time step far beyond the stability limit blows up; the solver stops with a message
+    naming cfd.courant / cfd.max_timestep and keeps the state of the last good step."""
+    g = Grid.uniform((0, 0, 0), (1, 1, 1), (8, 8, 8))
+    s = FlowSolver(g, 1e-5, wall_velocity={"y+": (1.0, 0.0, 0.0)}, max_timestep=1.0, speed_limit=10.0)
+    s.step()
+    good = np.array(s.u), s.time
+    with pytest.raises(SimulationError, match="cfd.courant"):
+        for _ in range(50):
+            s.step(5.0)
+            good = np.array(s.u), s.time
+    assert np.array_equal(np.array(s.u), good[0]) and s.time == good[1]
+    assert np.all(np.isfinite(s.u))
+
+
+def test_graded_faces_growth_and_bounds():
+    f = graded_faces(-9e-3, 9e-3, -7e-3, 7e-3, 0.25e-3, 0.75e-3, 1.1)
+    w = np.diff(f)
+    assert f[0] == -9e-3 and f[-1] == 9e-3
+    assert np.all(w > 0)
+    q = w[1:] / w[:-1]
+    assert np.max(np.maximum(q, 1 / q)) <= 1.1 + 1e-9
+    assert w.max() <= 0.75e-3 + 1e-12
+    assert np.isclose(w.min(), 0.25e-3)
+
+
+def test_bad_grid_faces():
+    with pytest.raises(CaseError, match="grid.x_faces"):
+        Grid(np.array([0.0, 1.0, 0.5]), np.linspace(0, 1, 3), np.linspace(0, 1, 3))
