@@ -144,6 +144,37 @@ NB_MODULE(_dem, m) {
       .def("materials", [](const System& s) { return copy1(s.particles().mat); })
       .def("collision_counts", [](const System& s) { return copy1(s.particles().ncoll); })
       .def("wall_counts", [](const System& s) { return copy1(s.particles().nwall); })
+      // checkpoint: the full dynamic state as flat arrays grouped by dtype (see StateArrays)
+      .def("export_state",
+           [](const System& s) {
+             const StateArrays st = s.export_state();
+             nb::dict f64, i64, i32;
+             for (const auto& [k, v] : st.f64) f64[k.c_str()] = copy1(v);
+             for (const auto& [k, v] : st.i64) i64[k.c_str()] = copy1(v);
+             for (const auto& [k, v] : st.i32) i32[k.c_str()] = copy1(v);
+             return nb::make_tuple(f64, i64, i32);
+           })
+      .def("import_state",
+           [](System& s, nb::dict f64, nb::dict i64, nb::dict i32) {
+             using D = nb::ndarray<const double, nb::ndim<1>, nb::c_contig, nb::device::cpu>;
+             using L = nb::ndarray<const int64_t, nb::ndim<1>, nb::c_contig, nb::device::cpu>;
+             using I = nb::ndarray<const int32_t, nb::ndim<1>, nb::c_contig, nb::device::cpu>;
+             StateArrays st;
+             for (auto [k, v] : f64) {
+               D a = nb::cast<D>(v, false);
+               st.f64[nb::cast<std::string>(k)] = std::vector<double>(a.data(), a.data() + a.size());
+             }
+             for (auto [k, v] : i64) {
+               L a = nb::cast<L>(v, false);
+               st.i64[nb::cast<std::string>(k)] = std::vector<int64_t>(a.data(), a.data() + a.size());
+             }
+             for (auto [k, v] : i32) {
+               I a = nb::cast<I>(v, false);
+               st.i32[nb::cast<std::string>(k)] = std::vector<int32_t>(a.data(), a.data() + a.size());
+             }
+             s.import_state(st);
+           },
+           nb::arg("f64"), nb::arg("i64"), nb::arg("i32"))
       .def("kinetic_energy", &System::kinetic_energy)
       .def("contact_energy", &System::contact_energy)
       .def_prop_ro("active_contacts", &System::active_contacts)

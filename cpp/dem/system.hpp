@@ -23,6 +23,7 @@
 //    both modes agree to round-off in free flight).
 #pragma once
 #include <cstdint>
+#include <map>
 #include <stdexcept>
 #include <string>
 #include <unordered_map>
@@ -119,6 +120,16 @@ struct Pending {
   Vec3 pos, vel;
   double radius;
   int material;
+};
+
+// The full dynamic state of a System as named flat arrays (checkpoints, DESIGN section 2):
+// everything that determines the future besides the set-up (materials, walls, box, planes,
+// which the restoring side rebuilds from the same case and which are checked by count).
+// Doubles are copied bit for bit, so a restored system continues bit-identically.
+struct StateArrays {
+  std::map<std::string, std::vector<double>> f64;
+  std::map<std::string, std::vector<int64_t>> i64;
+  std::map<std::string, std::vector<int32_t>> i32;
 };
 
 struct Stats {
@@ -224,6 +235,10 @@ class System {
   std::vector<WallEvent> wall_events;
   std::vector<Crossing> crossings;
   std::vector<Removal> removals;
+
+  // Checkpoint: export / import the full dynamic state (see StateArrays and system.cpp).
+  StateArrays export_state() const;
+  void import_state(const StateArrays& s);
 
   // Kinetic energy (translation + rotation) [J] and linear momentum [kg m/s], for tests.
   double kinetic_energy() const;

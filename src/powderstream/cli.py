@@ -121,6 +121,10 @@ def run(
     threads: Optional[int] = typer.Option(None, "--threads", help="override run.threads (0 = all cores)"),
     resume: Optional[Path] = typer.Option(None, "--resume", help="resume the run in this results folder from its checkpoint"),
     force: bool = typer.Option(False, "--force", help="overwrite an existing results folder"),
+    steady_state: Optional[Path] = typer.Option(
+        None, "--steady-state",
+        help="start the gas from this saved steady state (the gas_steady.npz of an earlier run of the same "
+             "nozzle, domain and grid) instead of computing it"),
 ) -> None:
     """Run the coupled simulation of a case."""
     from .case import Case
@@ -140,6 +144,10 @@ def run(
     if resume is not None and output is not None and resume.resolve() != output.resolve():
         raise CaseError("--resume", str(resume), f"differs from -o {output}; give one folder")
     out = resume or output or Path(f"{case.stem}_out")
+    if steady_state is not None and not steady_state.is_file():
+        raise CaseError("--steady-state", str(steady_state), "must be an existing file (a gas_steady.npz)")
+    if steady_state is not None and c.coupling.mode == "ballistic":
+        raise CaseError("--steady-state", str(steady_state), "has no use in coupling.mode = 'ballistic' (no gas)")
     try:
         from .simulation import run_case
     except ImportError as exc:
@@ -147,7 +155,8 @@ def run(
             f"the coupled run is not available in this installation "
             f"(powderstream.simulation.run_case cannot be imported: {exc})"
         ) from None
-    summary = run_case(c, out, end_time=t_end, threads=threads, resume=resume is not None, force=force)
+    kw = {"steady_state": steady_state} if steady_state is not None else {}
+    summary = run_case(c, out, end_time=t_end, threads=threads, resume=resume is not None, force=force, **kw)
     if isinstance(summary, dict):
         typer.echo(f"results in {out}")
 

@@ -242,27 +242,30 @@ def test_diverging_gas_stops_with_message_and_keeps_results(steady, tmp_path, mo
     assert (out / "crossings.h5").is_file() and (out / "run.log").read_text().count("run stopped") == 1
 
 
-def _dem_has_state() -> bool:
-    from powderstream.dem import System
-
-    return hasattr(System, "state") and hasattr(System, "restore")
-
-
-@pytest.mark.skipif(not _dem_has_state(), reason="powderstream.dem.System.state()/restore() (DEM state "
-                    "incl. contact history and insertion queue, issue 3) not available yet")
-def test_resume_equals_uninterrupted(steady, tmp_path):
-    """A run stopped after its checkpoint at 1 ms and resumed to 2 ms gives the same results as an
-    uninterrupted 2 ms run, bit for bit (same thread count): plane crossings, collision events,
-    mass balance and the momentum bookkeeping."""
+def test_resume_equals_uninterrupted(steady, tmp_path, monkeypatch):
+    """A run interrupted right after its checkpoint at 1 ms (the checkpoint falls on a chunk end of
+    the run, as after a kill) and resumed to 2 ms gives the same results as an uninterrupted 2 ms
+    run, bit for bit (same thread count): plane crossings, collision events, mass balance and the
+    momentum bookkeeping (drag impulse, Re_p histogram, particle exchanges)."""
     import h5py
 
     full = toy_case(run__end_time=2e-3, outputs__checkpoint_interval=1e-3)
     s_full = run_coupled(full, tmp_path / "full", steady_state=steady, progress=False)
     part = tmp_path / "part"
-    first = toy_case(run__end_time=1e-3, outputs__checkpoint_interval=1e-3)
-    run_coupled(first, part, steady_state=steady, progress=False)
-    assert (part / "checkpoint" / "state.json").is_file()
+    orig = CoupledSimulation.write_checkpoint
+
+    def write_then_stop(self):
+        orig(self)
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(CoupledSimulation, "write_checkpoint", write_then_stop)
+    with pytest.raises(KeyboardInterrupt):
+        run_coupled(full, part, steady_state=steady, progress=False)
+    monkeypatch.setattr(CoupledSimulation, "write_checkpoint", orig)
+    assert (part / "checkpoint.npz").is_file()
+    assert json.loads((part / "summary.json").read_text())["status"] == "interrupted"
     s_res = run_coupled(full, part, resume=True, progress=False)
+    assert s_res["status"] == "completed"
     for k in ("mass_balance", "collisions", "coupling"):
         assert s_res[k] == s_full[k], k
     with h5py.File(tmp_path / "full" / "crossings.h5") as a, h5py.File(part / "crossings.h5") as b:
@@ -306,7 +309,6 @@ def test_cli_run_coupled_case(tmp_path):
     assert r2.exit_code == 2 and "--force" in r2.output
 
 
-@pytest.mark.skipif(not _dem_has_state(), reason="powderstream.dem.System.state()/restore() not available yet")
 def test_sigkill_then_resume_from_last_checkpoint(tmp_path):
     """A run killed with SIGKILL after writing a checkpoint is resumed with
     `powderstream run CASE --resume DIR` and reaches the same plane crossings and mass balance as
@@ -320,7 +322,7 @@ def test_sigkill_then_resume_from_last_checkpoint(tmp_path):
     import h5py
 
     case_file = tmp_path / "toy.toml"
-    toy_case(run__end_time=2e-3, outputs__checkpoint_interval=5e-4, cfd__steady_max_steps=30).dump(case_file)
+    toy_case(run__end_time=1e-3, outputs__checkpoint_interval=3e-4, cfd__steady_max_steps=30).dump(case_file)
     env = dict(os.environ, PYTHONPATH=os.pathsep.join(sys.path))
     ref = tmp_path / "ref"
     subprocess.run([sys.executable, "-m", "powderstream", "run", str(case_file), "-o", str(ref)], env=env,
@@ -329,10 +331,11 @@ def test_sigkill_then_resume_from_last_checkpoint(tmp_path):
     p = subprocess.Popen([sys.executable, "-m", "powderstream", "run", str(case_file), "-o", str(out)], env=env,
                          stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     t0 = time.time()
-    while not (out / "checkpoint" / "state.json").is_file() and time.time() - t0 < 300 and p.poll() is None:
-        time.sleep(0.05)
+    while not (out / "checkpoint.npz").is_file() and time.time() - t0 < 300 and p.poll() is None:
+        time.sleep(0.02)
+    assert p.poll() is None, "the run ended before it could be killed"
     os.kill(p.pid, signal.SIGKILL)
-    p.wait()
+    assert p.wait() == -signal.SIGKILL
     subprocess.run([sys.executable, "-m", "powderstream", "run", str(case_file), "--resume", str(out)], env=env,
                    check=True, capture_output=True)
     a = json.loads((ref / "summary.json").read_text())
@@ -342,3 +345,24 @@ def test_sigkill_then_resume_from_last_checkpoint(tmp_path):
         for name in fa:
             if isinstance(fa[name], h5py.Dataset):
                 assert np.array_equal(fa[name][()], fb[name][()]), name
+
+
+def test_cli_run_from_saved_steady_state(steady, tmp_path):
+    """`powderstream run CASE --steady-state FILE` starts the gas from the saved steady state (the
+    summary names it as the source) instead of computing one; a missing file exits 2 naming the
+    option."""
+    from typer.testing import CliRunner
+
+    from powderstream.cli import app
+
+    case_file = tmp_path / "toy.toml"
+    toy_case().dump(case_file)
+    out = tmp_path / "out"
+    r = CliRunner().invoke(app, ["run", str(case_file), "-o", str(out), "--end-time", "0.1 ms",
+                                 "--steady-state", str(steady)])
+    assert r.exit_code == 0, r.output
+    s = json.loads((out / "summary.json").read_text())
+    assert s["gas"]["steady_start"]["source"] == str(steady) and s["status"] == "completed"
+    r2 = CliRunner().invoke(app, ["run", str(case_file), "-o", str(tmp_path / "o2"),
+                                  "--steady-state", str(tmp_path / "missing.npz")])
+    assert r2.exit_code == 2 and "--steady-state" in r2.output

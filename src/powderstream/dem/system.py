@@ -470,6 +470,74 @@ class System:
         free_updates (particle x flight steps), rebuilds, inserted, removed, contacts_pp/pw."""
         return dict(self._core.stats())
 
+    # ------------------------------------------------------------------ checkpoint
+    #: version of the layout written by :meth:`state`
+    STATE_VERSION = 1
+
+    def state(self) -> dict[str, np.ndarray]:
+        """The full dynamic state as a flat dict of numpy arrays (``np.savez`` it; every double
+        is kept bit for bit), for checkpoints. Keys: ``f64__NAME`` / ``i64__NAME`` / ``i32__NAME``
+        (the core's arrays: particle SoA arrays incl. the contact accelerations of the last
+        force evaluation, contact history as id-pair keys and spring vectors, insertion queue,
+        counters, stats, removals per boundary, undrained event buffers, the Verlet list of the
+        global mode) and ``py__NAME`` (this wrapper: time step, skin, target time). The set-up
+        (materials, walls, box, planes) is not in it: :meth:`restore` on a system built the same
+        way (e.g. ``System.from_case`` of the same case) checks it by count."""
+        self._prepare()
+        f64, i64, i32 = self._core.export_state()
+        out: dict[str, np.ndarray] = {"py__version": np.array(self.STATE_VERSION, dtype=np.int64)}
+        for prefix, d in (("f64", f64), ("i64", i64), ("i32", i32)):
+            for k, v in d.items():
+                out[f"{prefix}__{k}"] = v
+        out["py__dt"] = np.array(self._dt, dtype=float)
+        out["py__skin"] = np.array(self._skin, dtype=float)
+        out["py__nflight"] = np.array(self._core.nflight, dtype=np.int64)
+        out["py__target_time"] = np.array(self._target_time, dtype=float)
+        out["py__dt_auto"] = np.array(bool(self._dt_auto))
+        out["py__min_pwave"] = np.array(self._min_pwave, dtype=float)
+        out["py__max_radius"] = np.array(self._max_radius, dtype=float)
+        out["py__multirate"] = np.array(self.multirate)
+        return out
+
+    def restore(self, state: dict[str, Any]) -> System:
+        """Continue from ``state`` (:meth:`state`, or the arrays of an npz it was saved to): the
+        system must have been built the same way (law, materials, walls, planes,
+        particle_contacts); the time step and flight step are taken from the state. The
+        continuation is bit-identical to the uninterrupted run for the same thread count.
+        Bad or foreign state raises :class:`~powderstream.errors.CaseError` (key ``checkpoint``)."""
+        def arr(k):
+            if k not in state:
+                raise CaseError("checkpoint.dem", k, "missing from the DEM state")
+            return np.asarray(state[k])
+
+        ver = int(arr("py__version"))
+        if ver != self.STATE_VERSION:
+            raise CaseError("checkpoint.dem.version", ver, f"this powderstream reads version {self.STATE_VERSION}")
+        dtypes = {"f64": np.float64, "i64": np.int64, "i32": np.int32}
+        groups: dict[str, dict[str, np.ndarray]] = {k: {} for k in dtypes}
+        for key, v in state.items():
+            prefix, _, name = key.partition("__")
+            if prefix in dtypes:
+                a = np.asarray(v)
+                if a.dtype != dtypes[prefix]:
+                    raise CaseError(f"checkpoint.dem.{key}", str(a.dtype), f"must be {np.dtype(dtypes[prefix])}")
+                groups[prefix][name] = np.ascontiguousarray(a.reshape(-1))
+        dt, skin = float(arr("py__dt")), float(arr("py__skin"))
+        nflight = int(arr("py__nflight"))
+        self._core.set_stepping(dt, nflight, skin, self.max_overlap)
+        self._dt, self._skin = dt, skin
+        self._dt_auto = bool(arr("py__dt_auto"))
+        self._ready = True
+        try:
+            self._core.import_state(groups["f64"], groups["i64"], groups["i32"])
+        except (ValueError, TypeError) as exc:
+            self._ready = False
+            raise CaseError("checkpoint.dem", "state", f"does not fit this system: {exc}") from None
+        self._target_time = float(arr("py__target_time"))
+        self._min_pwave = float(arr("py__min_pwave"))
+        self._max_radius = float(arr("py__max_radius"))
+        return self
+
     # ------------------------------------------------------------------ events
     def collisions(self, clear: bool = False) -> dict[str, np.ndarray]:
         """Particle-particle contact events, one per contact at its first touch, sorted by
@@ -508,11 +576,13 @@ class System:
 
     # ------------------------------------------------------------------ from a case
     @classmethod
-    def from_case(cls, case: Any, nozzle: Any = None, *, sdf_spacing: float = 5e-5) -> System:
+    def from_case(cls, case: Any, nozzle: Any = None, *, sdf_spacing: float = 5e-5,
+                  particle_contacts: bool = True) -> System:
         """The system of a case: material, law, gravity, time step (fraction of the P-wave step
         of the smallest particle at the contact E), the domain box, the substrate (absorbing:
         particles reaching it are deposited), the nozzle body as a reflecting SDF wall, the
-        recording planes. Insertions are fed by the caller (``schedule_insertions``)."""
+        recording planes. Insertions are fed by the caller (``schedule_insertions``).
+        ``particle_contacts=False``: walls only (coupling mode ``two_way``)."""
         from ..nozzle import Nozzle
 
         dem, mat = case.dem, case.powder.material
@@ -534,6 +604,7 @@ class System:
             multirate=dem.multirate,
             r_min=r_min,
             skin=0.2 * 0.5 * case.powder.size_distribution.support[1],
+            particle_contacts=particle_contacts,
         )
         s.add_material(
             Material(mat.density, e_contact, mat.poisson_ratio, mat.friction, mat.restitution),

@@ -20,7 +20,7 @@ the same nozzle and grid).
 
 Output folder: ``summary.json``, ``crossings.h5``, ``collisions.npz``, ``removals.npz``,
 ``run.log``, ``particles/`` (.vtp series + particles.pvd), ``gas/`` (.vtr series + gas.pvd),
-``checkpoint/``, figures (PNG) from :mod:`powderstream.post`.
+``checkpoint.npz`` (:mod:`.checkpoint`), figures (PNG) from :mod:`powderstream.post`.
 """
 
 from __future__ import annotations
@@ -39,6 +39,8 @@ from typing import Any
 import numpy as np
 
 from ..errors import CaseError, PowderstreamError, SimulationError
+from .checkpoint import CHECKPOINT, DeferredInterrupt, flatten, has_checkpoint, read_checkpoint, unflatten
+from .checkpoint import write_checkpoint as _write_checkpoint_file
 from .coupled import CoupledStepper, StepReport
 
 __all__ = ["CoupledSimulation", "run_coupled", "prepare_output", "RE_BINS"]
@@ -60,8 +62,8 @@ def prepare_output(output_dir: Path, *, force: bool, resume: bool) -> None:
     unwritable folder or a full disk at start (DESIGN section 2: never fail late on I/O)."""
     output_dir = Path(output_dir)
     if resume:
-        if not (output_dir / "checkpoint" / "state.json").is_file():
-            raise CaseError("resume", str(output_dir), "no checkpoint/state.json in this folder: nothing to resume")
+        if not has_checkpoint(output_dir):
+            raise CaseError("resume", str(output_dir), f"no {CHECKPOINT} in this folder: nothing to resume")
     elif output_dir.exists() and any(output_dir.iterdir()):
         if not force:
             raise CaseError("output", str(output_dir),
@@ -188,10 +190,8 @@ class CoupledSimulation:
         t = _time.perf_counter()
         self.nozzle = Nozzle.from_case(case)
         self.injector = Injector.from_case(case, self.nozzle)
-        self.system = System.from_case(case, self.nozzle)
-        if self.mode == "two_way":
-            # two_way: drag and reaction, no particle-particle contacts (walls still act)
-            self.system._core.particle_contacts = False
+        # two_way: drag and reaction, no particle-particle contacts (walls still act)
+        self.system = System.from_case(case, self.nozzle, particle_contacts=self.mode != "two_way")
         self.core = self.system.core  # prepares the stepping (h, nflight fixed here)
         self.timers_setup["dem"] = _time.perf_counter() - t
         t = _time.perf_counter()
@@ -282,7 +282,9 @@ class CoupledSimulation:
         k_end = int(round(t_end / h))
         bar = self._progress_bar(t_end)
         wall0 = _time.perf_counter()
+        stop = DeferredInterrupt()
         try:
+            stop.__enter__()
             while self.core.step < k_end:
                 k0 = self.core.step
                 k1 = min(k0 + self.chunk_steps - (k0 % self.chunk_steps), k_end)
@@ -311,10 +313,15 @@ class CoupledSimulation:
                     log.debug("t = %.4g ms, %d particles, %d collisions", self.time * 1e3, self.core.n,
                               self.rec.collisions_so_far)
                 if self.time >= self.next_checkpoint * (1 - 1e-12):
-                    if self.checkpoints_supported():
-                        self.write_checkpoint()
-                    self.next_checkpoint += self.case.outputs.checkpoint_interval
+                    while self.next_checkpoint <= self.time * (1 + 1e-12):
+                        self.next_checkpoint += self.case.outputs.checkpoint_interval
+                    self.write_checkpoint()
+                if stop.requested:  # Ctrl-C: stop here, at a consistent state, with a checkpoint
+                    self.write_checkpoint()
+                    self.interrupt_checkpointed = True
+                    raise KeyboardInterrupt
         finally:
+            stop.__exit__()
             self.run_wall = getattr(self, "run_wall", 0.0) + (_time.perf_counter() - wall0)
             if bar is not None:
                 bar.close()
@@ -405,40 +412,26 @@ class CoupledSimulation:
 
     # -------------------------------------------------------------------- checkpoints
     def checkpoints_supported(self) -> bool:
-        """Whether the DEM system can save and restore its full state (contact history, insertion
-        queue); without it no checkpoint is written and a warning says so once."""
-        ok = hasattr(self.system, "state") and hasattr(self.system, "restore")
-        if not ok and not getattr(self, "_warned_ckpt", False):
-            log.warning("checkpoints disabled: powderstream.dem.System has no state()/restore() "
-                        "(DEM engineer, issue 3); a killed run cannot be resumed")
-            self._warned_ckpt = True
-        return ok
+        """Whether checkpoints can be written (the DEM has a full state API)."""
+        return hasattr(self.system, "state") and hasattr(self.system, "restore")
 
     def write_checkpoint(self) -> Path:
-        """Everything needed to continue bit for bit: DEM state (incl. contact history and the
-        insertion queue), gas fields, injector state, recorder data, bookkeeping. Written to a
-        temporary folder and renamed, so a kill during the write keeps the previous one."""
-        if not hasattr(self.system, "state"):
-            raise PowderstreamError(
-                "checkpoint: the DEM system has no state()/restore() yet (powderstream.dem, issue 3); "
-                "set outputs.checkpoint_interval larger than run.end_time to run without checkpoints")
+        """Everything needed to continue bit for bit, in one ``checkpoint.npz`` written atomically
+        (:mod:`.checkpoint`): DEM state (incl. contact history and the insertion queue), gas fields
+        (``FlowSolver.state()``, incl. the time-step hysteresis), injector state, recorder data
+        so far, the stepper's impulse bookkeeping and the output schedule. Called at chunk
+        boundaries only (every DEM event of the chunk has been read)."""
         t = _time.perf_counter()
-        final = self.output_dir / "checkpoint"
-        tmp = self.output_dir / "checkpoint.tmp"
-        if tmp.exists():
-            shutil.rmtree(tmp)
-        tmp.mkdir()
-        self.flow.save(tmp / "gas.npz")
-        _save_state(tmp / "dem.npz", self.system.state())
-        _save_state(tmp / "injector.npz", self.injector.state())
         rec = self.rec
-        np.savez(tmp / "recorders.npz", re_hist=rec.re_hist, fraction_of_id=np.asarray(rec.fraction_of_id, np.int64),
-                 **_flatten("crossings", rec.crossings), **_flatten("collisions", rec.collisions),
-                 **_flatten("wall_events", rec.wall_events), **_flatten("removals", rec.removals))
+        rec_arrays = {"re_hist": rec.re_hist, "fraction_of_id": np.asarray(rec.fraction_of_id, np.int64),
+                      **_flatten("crossings", rec.crossings), **_flatten("collisions", rec.collisions),
+                      **_flatten("wall_events", rec.wall_events), **_flatten("removals", rec.removals)}
         st = self.stepper
+        self.checkpoints_written += 1
         meta = {
-            "version": 1, "time": self.time, "dem_step": int(self.core.step), "mode": self.mode,
+            "driver": "coupled", "time": self.time, "dem_step": int(self.core.step), "mode": self.mode,
             "threads": self.threads, "fingerprint": _gas_fingerprint(self.case),
+            "case_fingerprint": _case_fingerprint(self.case),
             "impulse_particles": st.impulse_particles.tolist(), "impulse_gas": st.impulse_gas.tolist(),
             "impulse_unplaced": st.impulse_unplaced.tolist(), "steps": st.steps,
             "timers": st.timers.as_dict(), "cpu_timers": st.timers.cpu, "re_max": rec.re_max, "exchanges": rec.exchanges,
@@ -446,44 +439,34 @@ class CoupledSimulation:
             "collisions_so_far": rec.collisions_so_far, "next_snapshot": self.next_snapshot,
             "next_field": self.next_field, "next_checkpoint": self.next_checkpoint,
             "steady_info": self.steady_info, "setup": self.timers_setup,
-            "run_wall": getattr(self, "run_wall", 0.0),
+            "run_wall": getattr(self, "run_wall", 0.0), "checkpoints_written": self.checkpoints_written,
         }
-        (tmp / "state.json").write_text(json.dumps(meta, indent=1))
-        old = self.output_dir / "checkpoint.old"
-        if final.exists():
-            if old.exists():
-                shutil.rmtree(old)
-            os.replace(final, old)
-        os.replace(tmp, final)
-        if old.exists():
-            shutil.rmtree(old)
-        self.checkpoints_written += 1
+        path = _write_checkpoint_file(self.output_dir, {"dem": self.system.state(), "gas": self.flow.state(),
+                                                        "injector": self.injector.state(), "rec": rec_arrays}, meta)
         self.stepper.timers.output += _time.perf_counter() - t
-        return final
+        return path
 
     def restore_checkpoint(self) -> None:
-        """Continue from ``output_dir/checkpoint`` (written by the same case and thread count)."""
+        """Continue from ``output_dir/checkpoint.npz`` (written by the same case and thread count)."""
         from ..powder import Injector
 
-        d = self.output_dir / "checkpoint"
-        meta = json.loads((d / "state.json").read_text())
-        if meta["fingerprint"] != _gas_fingerprint(self.case) or meta["mode"] != self.mode:
-            raise CaseError("resume", str(self.output_dir), "the checkpoint belongs to a different case")
+        parts, meta = read_checkpoint(self.output_dir)
+        if (meta.get("driver") != "coupled" or meta["fingerprint"] != _gas_fingerprint(self.case)
+                or meta["mode"] != self.mode or meta.get("case_fingerprint") != _case_fingerprint(self.case)):
+            raise CaseError("resume", str(self.output_dir), "the checkpoint belongs to a different case "
+                            "(only run.end_time and run.threads may change on resume)")
         if meta["threads"] != self.threads:
             log.warning("resuming with %d threads, the checkpoint was written with %d: results are "
                         "reproducible bit for bit only for the same thread count", self.threads, meta["threads"])
-        if not hasattr(self.system, "restore"):
-            raise PowderstreamError("resume: the DEM system has no restore() yet (powderstream.dem, issue 3)")
-        self.system.restore(_load_state(d / "dem.npz"))
+        self.system.restore(parts["dem"])
         self.core = self.system.core
         self.stepper.dem = self.core
-        g = np.load(d / "gas.npz", allow_pickle=False)
-        self.flow.load_fields(g)
+        self.flow.load_fields(parts["gas"])
         # the saved body force is the reaction of the last completed step; the next step deposits
         # its own after clearing (the coupler's list of written cells is empty after a restart)
         self.flow.body_force[...] = 0.0
-        self.injector = Injector.from_state(_load_state(d / "injector.npz"), self.case, nozzle=self.nozzle)
-        r = np.load(d / "recorders.npz", allow_pickle=False)
+        self.injector = Injector.from_state(parts["injector"], self.case, nozzle=self.nozzle)
+        r = parts["rec"]
         rec = self.rec
         rec.re_hist = np.array(r["re_hist"])
         rec.fraction_of_id = [int(x) for x in r["fraction_of_id"]]
@@ -491,6 +474,7 @@ class CoupledSimulation:
         rec.collisions = _unflatten("collisions", r)
         rec.wall_events = _unflatten("wall_events", r)
         rec.removals = _unflatten("removals", r)
+        self.checkpoints_written = int(meta.get("checkpoints_written", 0))
         rec.re_max, rec.exchanges, rec.dropped = meta["re_max"], meta["exchanges"], meta["dropped"]
         rec.snapshots = [tuple(x) for x in meta["snapshots"]]
         rec.fields = [tuple(x) for x in meta["fields"]]
@@ -626,34 +610,14 @@ class CoupledSimulation:
         return (min(transit, 0.5 * t1), t1)
 
 
-def _save_state(path: Path, state: dict) -> None:
-    arrays = {}
-    for k, v in state.items():
-        arrays[k] = np.asarray(v)
-    np.savez(path, **arrays)
+def _case_fingerprint(case) -> str:
+    """Hash of the whole case except the run section (end time and threads may change on resume)."""
+    d = case.model_dump(mode="json")
+    d.pop("run", None)
+    return hashlib.sha256(json.dumps(d, sort_keys=True, default=str).encode()).hexdigest()[:16]
 
 
-def _load_state(path: Path) -> dict:
-    d = np.load(path, allow_pickle=False)
-    out = {}
-    for k in d.files:
-        v = d[k]
-        out[k] = v.item() if v.ndim == 0 else v
-    return out
-
-
-def _flatten(prefix: str, parts: list[dict]) -> dict[str, np.ndarray]:
-    if not parts:
-        return {}
-    keys = parts[0].keys()
-    return {f"{prefix}__{k}": np.concatenate([p[k] for p in parts]) for k in keys}
-
-
-def _unflatten(prefix: str, d) -> list[dict]:
-    keys = [k for k in d.files if k.startswith(prefix + "__")]
-    if not keys:
-        return []
-    return [{k[len(prefix) + 2:]: np.array(d[k]) for k in keys}]
+_flatten, _unflatten = flatten, unflatten
 
 
 # ------------------------------------------------------------------------------------------
@@ -693,12 +657,12 @@ def run_coupled(case, output_dir, *, end_time: float | None = None, threads: int
             raise SimulationError(
                 f"{exc}\nThe run stopped at t = {sim.time * 1e3:.4g} ms; everything recorded so far is in "
                 f"{output_dir} (summary status 'failed'); the last good checkpoint, if any, is in "
-                f"{output_dir / 'checkpoint'} (powderstream run --resume {output_dir})") from None
+                f"{output_dir / CHECKPOINT} (powderstream run CASE --resume {output_dir})") from None
         except KeyboardInterrupt:
-            # Ctrl-C: the state is good, so checkpoint it (if the DEM supports it) and keep the results
-            log.error("run interrupted at t = %.6g ms", sim.time * 1e3)
-            if not sim.stepper.busy and sim.checkpoints_supported():
-                sim.write_checkpoint()
+            # Ctrl-C: the loop stopped at a chunk boundary and wrote a checkpoint (a second Ctrl-C
+            # stops at once and keeps the last periodic one); keep the results so far
+            log.error("run interrupted at t = %.6g ms%s", sim.time * 1e3,
+                      "; checkpoint written" if getattr(sim, "interrupt_checkpointed", False) else "")
             sim.rec.read_dem(sim.system)
             sim.write_results(status="interrupted", message="interrupted by the user")
             raise

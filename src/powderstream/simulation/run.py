@@ -18,7 +18,9 @@ absorbing plane). The coupled modes extend this list with the gas solver and the
 Output folder: ``crossings.h5`` (:class:`powderstream.outputs.planes.PlaneCrossings`),
 ``collisions.npz`` (particle-particle and particle-wall events), ``removals.npz``,
 ``summary.json`` (mass balance per boundary, collision statistics by size fraction, run time and
-step counts).
+step counts), ``checkpoint.npz`` every ``outputs.checkpoint_interval`` and on Ctrl-C
+(:mod:`.checkpoint`; ``run_case(..., resume=True)`` / ``powderstream run CASE --resume DIR``
+continues from it bit for bit, same thread count).
 """
 
 from __future__ import annotations
@@ -34,7 +36,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from ..errors import CaseError, PowderstreamError, SimulationError
+from ..errors import CaseError, SimulationError
 
 __all__ = ["run_case", "Simulation", "Engine", "Recorder", "InjectionEngine", "DEMEngine",
            "CrossingRecorder", "CollisionRecorder", "RemovalRecorder"]
@@ -141,9 +143,27 @@ class Simulation:
     chunk: float = CHUNK
     progress: Any = None  # callable(t, t_end, n_in_flight) or None
     timers: dict = field(default_factory=dict)  # wall time [s] per engine / recorder class
+    #: loop clock [s]: the end of the last chunk (kept exactly in checkpoints, so a resumed run
+    #: cuts the same chunks and asks the injector for the same windows)
+    t: float | None = None
+    checkpoint: Any = None  # callable(sim) writing a checkpoint, or None
+    checkpoint_interval: float = math.inf  # [s]
+    next_checkpoint: float = math.inf  # [s]
+    interrupt_checkpointed: bool = False
 
     def run_until(self, t_end: float) -> None:
-        t = self.system.time
+        """Advance chunk by chunk to ``t_end`` [s]; checkpoints at chunk ends every
+        ``checkpoint_interval``; Ctrl-C stops at the next chunk end with a checkpoint (a second
+        Ctrl-C at once)."""
+        from .checkpoint import DeferredInterrupt
+
+        with DeferredInterrupt() as stop:
+            self._run_until(t_end, stop)
+
+    def _run_until(self, t_end: float, stop) -> None:
+        if self.t is None:
+            self.t = self.system.time
+        t = self.t
         clock = _time.perf_counter
         while t < t_end * (1 - 1e-12):
             t1 = min(t + self.chunk, t_end)
@@ -159,6 +179,16 @@ class Simulation:
             if self.progress is not None:
                 self.progress(t1, t_end, self.system.n)
             t = t1
+            self.t = t
+            if self.checkpoint is not None:
+                if t >= self.next_checkpoint * (1 - 1e-12):
+                    while self.next_checkpoint <= t * (1 + 1e-12):
+                        self.next_checkpoint += self.checkpoint_interval
+                    self.checkpoint(self)
+                if stop.requested:
+                    self.checkpoint(self)
+                    self.interrupt_checkpointed = True
+                    raise KeyboardInterrupt
 
 
 # ------------------------------------------------------------------------------------------
@@ -175,11 +205,19 @@ def _prepare_output(output_dir: Path, force: bool) -> None:
 
 
 def run_case(case: Any, output_dir: str | Path, *, end_time: float | None = None,
-             threads: int | None = None, resume: bool = False, force: bool = False) -> dict:
+             threads: int | None = None, resume: bool = False, force: bool = False,
+             steady_state: str | Path | None = None) -> dict:
     """Run ``case`` and write its results into ``output_dir``; returns the summary dict.
 
     ``coupling.mode = "ballistic"`` (no gas) runs here; the coupled modes are handed to
-    :func:`powderstream.simulation.coupled_run.run_coupled`.
+    :func:`powderstream.simulation.coupled_run.run_coupled` (``steady_state``: a saved steady gas
+    state to start from). ``resume=True`` continues from ``output_dir/checkpoint.npz``: the result
+    equals the uninterrupted run's bit for bit (same thread count) when the checkpoint was written
+    during that run (periodic, Ctrl-C, or the last one before a kill). Continuing a *finished*
+    run to a later ``end_time`` starts from its last checkpoint; it reproduces the longer run
+    exactly when that checkpoint lies on the longer run's chunk grid (ballistic: when the end time
+    is a whole number of 0.1 ms chunks; coupled: not in general, the last coupled step is cut at
+    the end time).
     """
     mode = case.coupling.mode
     if mode != "ballistic":
@@ -187,12 +225,7 @@ def run_case(case: Any, output_dir: str | Path, *, end_time: float | None = None
         from .coupled_run import run_coupled
 
         return run_coupled(case, output_dir, end_time=end_time, threads=threads, resume=resume,
-                           force=force)
-    if resume:
-        raise PowderstreamError(
-            "resume: ballistic runs write no checkpoint yet; rerun the case (it is reproducible "
-            "bit for bit from its seed)"
-        )
+                           force=force, steady_state=steady_state)
     t_end = float(case.run.end_time if end_time is None else end_time)
     if not (t_end > 0 and math.isfinite(t_end)):
         raise CaseError("run.end_time", t_end, "accepted range: 0 < value [s]")
@@ -200,7 +233,13 @@ def run_case(case: Any, output_dir: str | Path, *, end_time: float | None = None
     if nthreads < 0:
         raise CaseError("run.threads", nthreads, "accepted range: 0 <= value (0 = all cores)")
     output_dir = Path(output_dir)
-    _prepare_output(output_dir, force)
+    from .checkpoint import has_checkpoint
+
+    if resume:
+        if not has_checkpoint(output_dir):
+            raise CaseError("resume", str(output_dir), "no checkpoint.npz in this folder: nothing to resume")
+    else:
+        _prepare_output(output_dir, force)
 
     from .._core import _common
     from ..dem import System
@@ -216,30 +255,98 @@ def run_case(case: Any, output_dir: str | Path, *, end_time: float | None = None
     inj = InjectionEngine(injector)
     crossings, collisions, removals = CrossingRecorder(), CollisionRecorder(), RemovalRecorder()
     sim = Simulation(system, [inj, DEMEngine(case.dem.multirate)], [crossings, collisions, removals])
+    interval = float(case.outputs.checkpoint_interval)
+    sim.checkpoint = lambda s: _checkpoint(case, output_dir, s, nthreads)
+    sim.checkpoint_interval = interval
+    sim.next_checkpoint = interval if interval > 0 else math.inf
     setup_s = _time.perf_counter() - wall0
+    run_before = 0.0
+    if resume:
+        setup_s, run_before = _restore(case, output_dir, sim, nthreads)
+        log.info("resumed from the checkpoint at t = %.6g ms", sim.t * 1e3)
+    sim.setup_s = setup_s
 
     def progress(t: float, t_end: float, n: int) -> None:
         log.info("t = %.4g ms of %.4g ms, %d particles in flight", t * 1e3, t_end * 1e3, n)
 
     sim.progress = progress
     wall1 = _time.perf_counter()
+    sim.run_wall_before = run_before
+    sim.wall_start = wall1
     try:
         sim.run_until(t_end)
-    except SimulationError:
-        # keep what was recorded so far (DESIGN section 2), then report the failure
+    except (SimulationError, KeyboardInterrupt) as exc:
+        # keep what was recorded so far (DESIGN section 2), then report the failure; the last
+        # good checkpoint stays (a diverged state is not checkpointed; Ctrl-C wrote one at the
+        # chunk end where the loop stopped)
         for r in sim.recorders:
             r.read(sim)
         _write_results(case, output_dir, system, inj, crossings, collisions, removals, t_end,
-                       setup_s, _time.perf_counter() - wall1, nthreads, sim.timers, failed=True)
+                       setup_s, run_before + _time.perf_counter() - wall1, nthreads, sim.timers,
+                       failed=True, status="failed" if isinstance(exc, SimulationError) else "interrupted")
+        if isinstance(exc, SimulationError):
+            raise SimulationError(
+                f"{exc}\nThe run stopped at t = {system.time * 1e3:.4g} ms; everything recorded so far is in "
+                f"{output_dir} (summary status 'failed'); the last good checkpoint, if any, is "
+                f"{output_dir / 'checkpoint.npz'} (powderstream run CASE --resume {output_dir})") from None
         raise
-    run_s = _time.perf_counter() - wall1
+    run_s = run_before + _time.perf_counter() - wall1
     return _write_results(case, output_dir, system, inj, crossings, collisions, removals, t_end,
                           setup_s, run_s, nthreads, sim.timers, failed=False)
 
 
+def _checkpoint(case, output_dir: Path, sim: Simulation, nthreads: int) -> Path:
+    """Write ``output_dir/checkpoint.npz`` (DEM state, injector state, recorder data, loop clock)."""
+    from .checkpoint import flatten, write_checkpoint
+    from .coupled_run import _case_fingerprint
+
+    t = _time.perf_counter()
+    inj, crossings, collisions, removals = sim.engines[0], *sim.recorders
+    rec = {"fraction_of_id": np.asarray(inj.fraction_of_id, np.int64), **flatten("crossings", crossings.parts),
+           **flatten("pp", collisions.pp), **flatten("pw", collisions.pw), **flatten("removals", removals.parts)}
+    meta = {"driver": "ballistic", "case_fingerprint": _case_fingerprint(case), "threads": nthreads,
+            "loop_time": sim.t, "next_checkpoint": sim.next_checkpoint, "dropped": inj.dropped,
+            "timers": sim.timers, "setup": getattr(sim, "setup_s", 0.0),
+            "run_wall": getattr(sim, "run_wall_before", 0.0) + _time.perf_counter() - sim.wall_start,
+            "dem_step": int(sim.system.core.step)}
+    path = write_checkpoint(output_dir, {"dem": sim.system.state(), "injector": inj.injector.state(), "rec": rec},
+                            meta)
+    sim.timers["checkpoint"] = sim.timers.get("checkpoint", 0.0) + _time.perf_counter() - t
+    return path
+
+
+def _restore(case, output_dir: Path, sim: Simulation, nthreads: int) -> tuple[float, float]:
+    """Load ``output_dir/checkpoint.npz`` into ``sim``; returns (setup, run wall time before) [s]."""
+    from .checkpoint import read_checkpoint, unflatten
+    from .coupled_run import _case_fingerprint
+
+    parts, meta = read_checkpoint(output_dir)
+    if meta.get("driver") != "ballistic" or meta["case_fingerprint"] != _case_fingerprint(case):
+        raise CaseError("resume", str(output_dir), "the checkpoint belongs to a different case or mode "
+                        "(only run.end_time and run.threads may change on resume)")
+    if meta["threads"] != nthreads:
+        log.warning("resuming with %d threads, the checkpoint was written with %d: results are "
+                    "reproducible bit for bit only for the same thread count", nthreads, meta["threads"])
+    sim.system.restore(parts["dem"])
+    inj, crossings, collisions, removals = sim.engines[0], *sim.recorders
+    inj.injector.restore(parts["injector"])
+    r = parts["rec"]
+    inj.fraction_of_id = [int(x) for x in r["fraction_of_id"]]
+    inj.dropped = int(meta["dropped"])
+    crossings.parts = unflatten("crossings", r)
+    collisions.pp = unflatten("pp", r)
+    collisions.pw = unflatten("pw", r)
+    removals.parts = unflatten("removals", r)
+    sim.t = float(meta["loop_time"])
+    sim.next_checkpoint = float(meta["next_checkpoint"])
+    sim.timers = dict(meta["timers"])
+    return float(meta["setup"]), float(meta["run_wall"])
+
+
 def _write_results(case, output_dir: Path, system, inj: InjectionEngine, crossings: CrossingRecorder,
                    collisions: CollisionRecorder, removals: RemovalRecorder, t_end: float,
-                   setup_s: float, run_s: float, nthreads: int, timers: dict, failed: bool) -> dict:
+                   setup_s: float, run_s: float, nthreads: int, timers: dict, failed: bool,
+                   status: str | None = None) -> dict:
     from ..outputs.summary import quantity, write_summary
 
     rho = case.powder.material.density
@@ -304,7 +411,7 @@ def _write_results(case, output_dir: Path, system, inj: InjectionEngine, crossin
     st = system.stats()
     summary = {
         "mode": "ballistic",
-        "status": "failed" if failed else "completed",
+        "status": status or ("failed" if failed else "completed"),
         "end_time": quantity(float(system.time), "ms"),
         "mass_balance": {
             "injected": mb["injected"], "in_flight": mb["in_flight"], "removed": mb["removed"],
