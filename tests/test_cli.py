@@ -125,3 +125,23 @@ def test_python_dash_m_exit_status_and_no_traceback(tmp_path):
     assert "gas.density" in p.stderr and "Traceback" not in p.stderr + p.stdout
     p = subprocess.run([sys.executable, "-m", "powderstream", "init", str(tmp_path / "c.toml")], capture_output=True, text=True, env=env, timeout=120)
     assert p.returncode == 0
+
+
+def test_run_unknown_backend_exit_2(tmp_path):
+    r = _invoke("run", "--backend", "lammps", "-o", str(tmp_path / "out"))
+    assert r.exit_code == 2 and "--backend" in r.output and "yade-openfoam" in r.output
+
+
+def test_run_bad_rank_count_exit_2(tmp_path):
+    r = _invoke("run", "--backend", "yade-openfoam", "--fluid-ranks", "0", "-o", str(tmp_path / "out"))
+    assert r.exit_code == 2 and "--fluid-ranks" in r.output
+
+
+def test_run_yade_openfoam_without_stack_names_the_install_command(tmp_path):
+    """On a machine without the stack (CI), the backend must say how to install it (exit 2)."""
+    from powderstream.backends.yade_openfoam import stack
+
+    if stack.stack_available()[0]:
+        pytest.skip("the YADE + OpenFOAM stack is installed here")
+    r = _invoke("run", "--backend", "yade-openfoam", "--end-time", "0.1 ms", "-o", str(tmp_path / "out"))
+    assert r.exit_code == 2 and "install-yade-openfoam.sh" in r.output, r.output

@@ -115,8 +115,8 @@ def schema() -> None:
 @app.command()
 @_user_errors
 def run(
-    case: Path = typer.Argument(..., help="case file (TOML)"),
-    output: Optional[Path] = typer.Option(None, "-o", "--output", help="results folder [default: <case>_out]"),
+    case: Optional[Path] = typer.Argument(None, help="case file (TOML); omitted: the built-in default case"),
+    output: Optional[Path] = typer.Option(None, "-o", "--output", help="results folder [default: <case>_out, default_out]"),
     end_time: Optional[str] = typer.Option(None, "--end-time", help="override run.end_time, e.g. '20 ms' (plain number: s)"),
     threads: Optional[int] = typer.Option(None, "--threads", help="override run.threads (0 = all cores)"),
     resume: Optional[Path] = typer.Option(None, "--resume", help="resume the run in this results folder from its checkpoint"),
@@ -125,12 +125,24 @@ def run(
         None, "--steady-state",
         help="start the gas from this saved steady state (the gas_steady.npz of an earlier run of the same "
              "nozzle, domain and grid) instead of computing it"),
+    backend: Optional[str] = typer.Option(
+        None, "--backend", help="override run.backend: native | yade-openfoam (the paper's stack over MPI)"),
+    fluid_ranks: int = typer.Option(1, "--fluid-ranks", help="yade-openfoam: OpenFOAM MPI ranks"),
+    dem_ranks: int = typer.Option(1, "--dem-ranks", help="yade-openfoam: YADE MPI ranks (1: serial YADE)"),
+    dem_threads: int = typer.Option(1, "--dem-threads", help="yade-openfoam: YADE OpenMP threads"),
 ) -> None:
     """Run the coupled simulation of a case."""
     from .case import Case
     from .case.units import UnitError, parse_quantity
 
-    c = Case.load(case)
+    c = Case.load(case) if case is not None else Case.default()
+    if backend is not None:
+        if backend not in ("native", "yade-openfoam"):
+            raise CaseError("--backend", backend, "accepted values: 'native', 'yade-openfoam'")
+        c.run.backend = backend
+    for key, value in (("--fluid-ranks", fluid_ranks), ("--dem-ranks", dem_ranks), ("--dem-threads", dem_threads)):
+        if value < 1:
+            raise CaseError(key, value, "must be an integer >= 1")
     t_end = None
     if end_time is not None:
         try:
@@ -143,7 +155,7 @@ def run(
         raise CaseError("--threads", threads, "must be >= 0 (0 = all cores)")
     if resume is not None and output is not None and resume.resolve() != output.resolve():
         raise CaseError("--resume", str(resume), f"differs from -o {output}; give one folder")
-    out = resume or output or Path(f"{case.stem}_out")
+    out = resume or output or Path(f"{case.stem if case is not None else 'default'}_out")
     if steady_state is not None and not steady_state.is_file():
         raise CaseError("--steady-state", str(steady_state), "must be an existing file (a gas_steady.npz)")
     if steady_state is not None and c.coupling.mode == "ballistic":
@@ -156,6 +168,8 @@ def run(
             f"(powderstream.simulation.run_case cannot be imported: {exc})"
         ) from None
     kw = {"steady_state": steady_state} if steady_state is not None else {}
+    if c.run.backend == "yade-openfoam":
+        kw.update(fluid_ranks=fluid_ranks, dem_ranks=dem_ranks, dem_threads=dem_threads)
     summary = run_case(c, out, end_time=t_end, threads=threads, resume=resume is not None, force=force, **kw)
     if isinstance(summary, dict):
         typer.echo(f"results in {out}")

@@ -206,8 +206,12 @@ def _prepare_output(output_dir: Path, force: bool) -> None:
 
 def run_case(case: Any, output_dir: str | Path, *, end_time: float | None = None,
              threads: int | None = None, resume: bool = False, force: bool = False,
-             steady_state: str | Path | None = None) -> dict:
+             steady_state: str | Path | None = None, **backend_options: int) -> dict:
     """Run ``case`` and write its results into ``output_dir``; returns the summary dict.
+
+    ``case.run.backend = "yade-openfoam"`` hands the case to
+    :func:`powderstream.backends.yade_openfoam.run` (``backend_options``: ``fluid_ranks``,
+    ``dem_ranks``, ``dem_threads``).
 
     ``coupling.mode = "ballistic"`` (no gas) runs here; the coupled modes are handed to
     :func:`powderstream.simulation.coupled_run.run_coupled` (``steady_state``: a saved steady gas
@@ -219,6 +223,17 @@ def run_case(case: Any, output_dir: str | Path, *, end_time: float | None = None
     is a whole number of 0.1 ms chunks; coupled: not in general, the last coupled step is cut at
     the end time).
     """
+    if case.run.backend == "yade-openfoam":
+        # the paper's own stack over MPI (issue 7); its own launcher, same Case, same summary form
+        from ..backends.yade_openfoam import run as run_yade_openfoam
+
+        if resume or steady_state is not None:
+            raise CaseError("run.backend", "yade-openfoam",
+                            "resume and --steady-state exist on the native backend only")
+        return run_yade_openfoam(case, output_dir, fluid_ranks=backend_options.get("fluid_ranks", 1),
+                                 dem_ranks=backend_options.get("dem_ranks", 1),
+                                 dem_threads=backend_options.get("dem_threads", 1),
+                                 end_time=end_time, force=force)
     mode = case.coupling.mode
     if mode != "ballistic":
         # four_way / two_way / one_way: the coupled driver (coupling engineer, issue 5)
