@@ -21,9 +21,6 @@ import shutil
 from pathlib import Path
 
 import powderstream as ps
-from powderstream.outputs.planes import PlaneCrossings
-from powderstream.outputs.summary import quantity, write_summary
-from powderstream.post import GaussianStreamModel, stream_summary, write_figures
 from powderstream.bc import SynthConfig, fit_fraction, generate, process_folder, write_outlet_bc
 from powderstream.simulation import run_case
 
@@ -38,28 +35,6 @@ def smoke_settings(case: ps.Case) -> None:
     case.cfd.steady_max_steps = 0
     case.outputs.figures = False
     case.run.threads = 1
-
-
-def add_stream(case: ps.Case, out_dir: Path, summary: dict, model: bool = True) -> dict:
-    """The stream figures of a run. A coupled run writes them into summary.json itself; a
-    ``ballistic`` run does not, so they are computed here from its plane crossings
-    (powderstream.post.stream_summary, the same ``stream`` group) over the window a coupled run
-    uses: from the transit time of the slowest particles to the last plane (at most the second
-    half of the run) to the end. ``model``: add the analytical Gaussian stream model."""
-    if "stream" in summary:
-        return summary
-    pc = PlaneCrossings.load(out_dir / "crossings.h5")
-    t_end = float(pc.meta["t_end"])
-    v_slow = min(max(f.speed.mean - 2 * f.speed.std, 0.25 * f.speed.mean)
-                 for f in case.powder.outlet_bc.fractions)  # [m/s]
-    window = (min(float(max(case.plane_positions)) / v_slow, 0.5 * t_end), t_end)  # [s]
-    summary["stream_window"] = {"t_start": quantity(window[0], "ms"), "t_end": quantity(window[1], "ms")}
-    summary["stream"] = stream_summary(pc, case, window, model=model, injected_mass_flow=case.powder.mass_flow)
-    write_summary(out_dir / "summary.json", summary)
-    if case.outputs.figures:
-        write_figures(out_dir, pc, case.powder.material.density, window,
-                      model=GaussianStreamModel.from_case(case) if model else None)
-    return summary
 
 
 def main(argv: list[str] | None = None) -> dict:
@@ -102,7 +77,7 @@ def main(argv: list[str] | None = None) -> dict:
     for fr in case.powder.outlet_bc.fractions:
         print(f"case outlet BC {fr.d_min * 1e6:.0f}-{fr.d_max * 1e6:.0f} um: speed {fr.speed.law} "
               f"{fr.speed.mean:.3f} +- {fr.speed.std:.3f} m/s, polar {fr.polar_angle.law}")
-    s = add_stream(case, out / "run", run_case(case, out / "run", force=True), model=not args.smoke)
+    s = run_case(case, out / "run", force=True)
     f = s["stream"]["focus"]["d4sigma"]
     print(f"focus with the measured BC: standoff {f['standoff']['value']} mm, diameter {f['diameter']['value']} mm")
     return s

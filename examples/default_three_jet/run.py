@@ -15,9 +15,6 @@ import os
 from pathlib import Path
 
 import powderstream as ps
-from powderstream.outputs.planes import PlaneCrossings
-from powderstream.outputs.summary import quantity, write_summary
-from powderstream.post import GaussianStreamModel, stream_summary, write_figures
 from powderstream.simulation import run_case
 
 HERE = Path(__file__).resolve().parent
@@ -37,28 +34,6 @@ def value(q) -> str:
     return "not measured" if v is None else f"{v:.4g} {q['unit']}"
 
 
-def add_stream(case: ps.Case, out_dir: Path, summary: dict, model: bool = True) -> dict:
-    """The stream figures of a run. A coupled run writes them into summary.json itself; a
-    ``ballistic`` run does not, so they are computed here from its plane crossings
-    (powderstream.post.stream_summary, the same ``stream`` group) over the window a coupled run
-    uses: from the transit time of the slowest particles to the last plane (at most the second
-    half of the run) to the end. ``model``: add the analytical Gaussian stream model."""
-    if "stream" in summary:
-        return summary
-    pc = PlaneCrossings.load(out_dir / "crossings.h5")
-    t_end = float(pc.meta["t_end"])
-    v_slow = min(max(f.speed.mean - 2 * f.speed.std, 0.25 * f.speed.mean)
-                 for f in case.powder.outlet_bc.fractions)  # [m/s]
-    window = (min(float(max(case.plane_positions)) / v_slow, 0.5 * t_end), t_end)  # [s]
-    summary["stream_window"] = {"t_start": quantity(window[0], "ms"), "t_end": quantity(window[1], "ms")}
-    summary["stream"] = stream_summary(pc, case, window, model=model, injected_mass_flow=case.powder.mass_flow)
-    write_summary(out_dir / "summary.json", summary)
-    if case.outputs.figures:
-        write_figures(out_dir, pc, case.powder.material.density, window,
-                      model=GaussianStreamModel.from_case(case) if model else None)
-    return summary
-
-
 def main(argv: list[str] | None = None) -> dict:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--smoke", action="store_true", default=os.environ.get("POWDERSTREAM_SMOKE") == "1",
@@ -74,7 +49,7 @@ def main(argv: list[str] | None = None) -> dict:
     if args.smoke:
         smoke_settings(case)
     print(ps.regime(case))  # the regime analysis of `powderstream check`
-    s = add_stream(case, args.output, run_case(case, args.output, force=True), model=True)
+    s = run_case(case, args.output, force=True)
 
     print(f"\nresults in {args.output}")
     mb = s["mass_balance"]

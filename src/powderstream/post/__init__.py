@@ -21,13 +21,14 @@ from powderstream.post.metrics import (
     radial_gaussian_fit,
     velocity_stats,
 )
-from powderstream.post.report import model_summary, stream_summary, write_stream_results
+from powderstream.post.report import (add_stream_results, model_summary, stream_summary, stream_window,
+                                      write_stream_results)
 
 __all__ = [
     "FractionSpec", "GaussianJet", "GaussianStreamModel", "MetricsError", "PlaneStats", "all_plane_stats",
     "catchment_efficiency", "collision_fraction", "focus_convergence", "focus_from_profile", "model_summary",
     "plane_maps", "plane_stats", "polar_angle_moments", "radial_gaussian_fit", "stream_focus", "stream_summary",
-    "velocity_stats", "write_figures", "write_stream_results",
+    "velocity_stats", "write_figures", "write_stream_results", "add_stream_results", "stream_window",
 ]
 
 

@@ -221,3 +221,44 @@ def write_stream_results(out_dir, crossings: PlaneCrossings, case: Any, t_window
         paths["figures"] = write_figures(out, crossings, density, (t0, t1), model=model or None,
                                          map_planes_z=list(case.map_plane_positions))
     return dict(paths=paths, summary=summary)
+
+
+def stream_window(case: Any, t_end: float) -> tuple[float, float]:
+    """The recorded window of the established stream [s]: from the transit time of the slowest
+    particles (mean - 2 std of the outlet-BC speeds, at least a quarter of the mean) to the last
+    plane, to ``t_end``; at most the second half of the run when it is shorter than two transits."""
+    v = min(max(f.speed.mean - 2 * f.speed.std, 0.25 * f.speed.mean) for f in case.powder.outlet_bc.fractions)
+    transit = float(np.max(case.plane_positions)) / v  # [s]
+    return (min(transit, 0.5 * float(t_end)), float(t_end))
+
+
+def add_stream_results(summary: dict, out_dir, crossings: PlaneCrossings, case: Any, t_end: float, *,
+                       log: Any = None) -> dict:
+    """What every driver (ballistic, coupled) adds to its summary from the plane crossings: the
+    ``stream_window``, the ``stream`` group (:func:`stream_summary` with the analytical Gaussian
+    model beside it) and, if ``case.outputs.figures``, the PNG figures with the model overlaid.
+    A run too short to have crossings on enough planes gets ``stream = {"error": ...}`` and a
+    logged warning instead of failing: what it recorded is still written."""
+    from pathlib import Path
+
+    window = stream_window(case, t_end)
+    summary["stream_window"] = {"t_start": quantity(window[0], "ms"), "t_end": quantity(window[1], "ms")}
+    try:
+        model = GaussianStreamModel.from_case(case)
+        summary["stream"] = stream_summary(crossings, case, window, model=model,
+                                           injected_mass_flow=case.powder.mass_flow)
+    except Exception as exc:  # noqa: BLE001 - too few crossings in a short run: reported, not fatal
+        if log is not None:
+            log.warning("stream figures not computed: %s", exc)
+        summary["stream"] = {"error": str(exc)}
+        return summary
+    if case.outputs.figures:
+        try:
+            from powderstream.post.figures import write_figures
+
+            write_figures(Path(out_dir), crossings, float(case.powder.material.density), window, model=model,
+                          map_planes_z=list(case.map_plane_positions))
+        except Exception as exc:  # noqa: BLE001 - a figure must never cost the results
+            if log is not None:
+                log.warning("figures not written: %s", exc)
+    return summary

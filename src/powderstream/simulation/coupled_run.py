@@ -580,34 +580,11 @@ class CoupledSimulation:
             "files": {"crossings": "crossings.h5", "collisions": "collisions.npz", "removals": "removals.npz",
                       "log": "run.log", "particles": [f for _, f in rec.snapshots], "gas": [f for _, f in rec.fields]},
         }
-        t_window = self.stream_window()
-        summary["stream_window"] = {"t_start": quantity(t_window[0], "ms"), "t_end": quantity(t_window[1], "ms")}
-        try:
-            from ..post import stream_summary
+        from ..post import add_stream_results
 
-            summary["stream"] = stream_summary(pc, case, t_window, injected_mass_flow=case.powder.mass_flow)
-        except Exception as exc:  # too few crossings in a short run: reported, not fatal
-            log.warning("stream figures not computed: %s", exc)
-            summary["stream"] = {"error": str(exc)}
-        if case.outputs.figures and "error" not in summary["stream"]:
-            try:
-                from ..post import write_figures
-
-                write_figures(out, pc, rho, t_window)
-            except Exception as exc:
-                log.warning("figures not written: %s", exc)
+        add_stream_results(summary, out, pc, case, float(self.time), log=log)
         write_summary(out / "summary.json", summary)
         return json.loads((out / "summary.json").read_text())
-
-    def stream_window(self) -> tuple[float, float]:
-        """Recorded window of the steady stream [s]: from the transit time of the slowest
-        particles (mean - 2 std of the outlet-BC speeds) to the last plane, to the end; at most the
-        second half of the run when the run is shorter than twice the transit."""
-        fr = self.case.powder.outlet_bc.fractions
-        v = min(max(f.speed.mean - 2 * f.speed.std, 0.25 * f.speed.mean) for f in fr)
-        transit = float(np.max(self.case.plane_positions)) / v
-        t1 = float(self.time)
-        return (min(transit, 0.5 * t1), t1)
 
 
 def _case_fingerprint(case) -> str:

@@ -375,17 +375,14 @@ def _write_results(case, output_dir: Path, system, inj: InjectionEngine, crossin
         particle_id=c["id"], fraction=frac_of_id[c["id"]] if len(c["id"]) else c["id"],
         collided=c["collisions"] > 0,
     )
-    try:
-        from ..outputs.planes import PlaneCrossings
+    from ..outputs.planes import PlaneCrossings
 
-        PlaneCrossings.from_arrays(
-            planes, meta={"t_start": 0.0, "t_end": float(system.time), "particle_density": rho,
-                          "mode": "ballistic"}, **cols,
-        ).save(output_dir / "crossings.h5")
-        crossings_file = "crossings.h5"
-    except (ImportError, AttributeError):
-        np.savez(output_dir / "crossings.npz", planes_z=planes, **cols)
-        crossings_file = "crossings.npz"
+    pc = PlaneCrossings.from_arrays(
+        planes, meta={"t_start": 0.0, "t_end": float(system.time), "particle_density": rho,
+                      "mode": "ballistic"}, **cols,
+    )
+    pc.save(output_dir / "crossings.h5")
+    crossings_file = "crossings.h5"
     # --- collision events
     pp = _merge(collisions.pp, ("time", "position", "normal_speed", "id1", "id2"))
     pw = _merge(collisions.pw, ("time", "position", "normal_speed", "id", "wall"))
@@ -455,5 +452,8 @@ def _write_results(case, output_dir: Path, system, inj: InjectionEngine, crossin
         },
         "files": {"crossings": crossings_file, "collisions": "collisions.npz", "removals": "removals.npz"},
     }
+    from ..post import add_stream_results
+
+    add_stream_results(summary, output_dir, pc, case, float(system.time), log=log)
     write_summary(output_dir / "summary.json", summary)
     return json.loads((output_dir / "summary.json").read_text())
