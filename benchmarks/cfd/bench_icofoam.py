@@ -142,7 +142,7 @@ def run_icofoam(n: int, work: Path) -> dict:
 
 def run_ours(n: int) -> dict:
     g = Grid.uniform((0, 0, 0), (L, L, L), (n, n, n))
-    s = FlowSolver(g, NU, wall_velocity={"y+": (U_LID, 0.0, 0.0)}, max_timestep=DT, courant=1.0,
+    s = FlowSolver(g, NU, wall_velocity={"y+": (U_LID, 0.0, 0.0)}, max_timestep=DT, courant=1.0, convection="linear",
                    pressure_tolerance=1e-6)
     s.step(DT)  # first step (not timed, like icoFoam's first step)
     # CPU time of this process, like icoFoam's ExecutionTime (the machine is shared: wall time

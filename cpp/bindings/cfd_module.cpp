@@ -48,7 +48,9 @@ NB_MODULE(_cfd, m) {
       .def_rw("p_tol", &FlowParams::p_tol, "relative residual of the pressure solve")
       .def_rw("p_max_iter", &FlowParams::p_max_iter, "CG iterations per pressure solve")
       .def_rw("p0", &FlowParams::p0, "kinematic total pressure p0 per side (x-, x+, y-, y+, z-, z+) [m^2/s^2]")
-      .def_rw("speed_limit", &FlowParams::speed_limit, "speed counted as divergence [m/s]");
+      .def_rw("speed_limit", &FlowParams::speed_limit, "speed counted as divergence [m/s]")
+      .def_rw("convection", &FlowParams::convection,
+              "convection scheme: 0 = linear (central), 1 = limited (van Leer TVD)");
 
   nb::class_<StepInfo>(m, "StepInfo")
       .def_ro("dt", &StepInfo::dt)

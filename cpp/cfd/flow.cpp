@@ -15,13 +15,30 @@ namespace powderstream::cfd {
 namespace {
 constexpr std::uint8_t kNotSolved = kFixed | kFreeBC | kDup;
 
+// Limited value at a control-volume face, upwind U, downwind D, second upwind UU; theta is the
+// weight of D in the linear interpolant (1/2 on a uniform grid). Van Leer's limiter (van Leer
+// 1974, J. Comput. Phys. 14:361, the "harmonic" limiter; the limiter psi(r) = (r + |r|)/(1 + |r|)
+// of Sweby 1984, SIAM J. Numer. Anal. 21:995) in the form
+//   phi_f = phi_U + psi(r) (phi_lin - phi_U),   r = (phi_U - phi_UU) / (phi_D - phi_U),
+// i.e. phi_f = phi_U + theta 2ab/(a+b) for ab > 0 (else phi_U), a = U - UU, b = D - U: the linear
+// interpolant where the profile is smooth (psi(1) = 1, second order), first-order upwind at an
+// extremum (r <= 0), and always between U and D (|increment| <= |b|, clipped for theta > 1/2 on
+// graded grids), so a face value never creates a new extremum.
+inline double van_leer(double U, double D, double UU, double theta) {
+  const double a = U - UU, b = D - U;
+  if (!(a * b > 0.0)) return U;
+  double inc = theta * 2.0 * a * b / (a + b);
+  if (std::fabs(inc) > std::fabs(b)) inc = b;
+  return U + inc;
+}
+
 // Deterministic max over a per-thread static split of the (j,k) rows.
 template <class F>
-double max_rows(int ny, int nz, F&& row_max) {
+double max_rows(int ny, int nz, bool par, F&& row_max) {
   const long rows = static_cast<long>(ny) * nz;
   const int nt = omp_get_max_threads();
   std::vector<double> part(nt, 0.0);
-#pragma omp parallel num_threads(nt)
+#pragma omp parallel num_threads(nt) if (par)
   {
     const int t = omp_get_thread_num(), tn = omp_get_num_threads();
     double m = 0.0;
@@ -275,7 +292,7 @@ void Flow::fill_ghosts(std::vector<double>* v) {
     for (int c = 0; c < 3; ++c) {
       double* x = v[c].data();
       const double wlo = wall_vel[2 * a][c], whi = wall_vel[2 * a + 1][c];
-#pragma omp parallel for schedule(static)
+#pragma omp parallel for schedule(static) if (parallel())
       for (int q = -1; q <= n(b2); ++q)
         for (int r = -1; r <= n(b1); ++r) {
           int I[3];
@@ -316,7 +333,7 @@ void Flow::face_forces(double dt) {
     const std::uint8_t* fl = flag[c].data();
     const double* hc = h[c].data() + 1;
     const int mx = g.nx + (c == 0), my = g.ny + (c == 1), mz = g.nz + (c == 2);
-#pragma omp parallel for collapse(2) schedule(static)
+#pragma omp parallel for collapse(2) schedule(static) if (parallel())
     for (int k = 0; k < mz; ++k)
       for (int j = 0; j < my; ++j)
         for (int i = 0; i < mx; ++i) {
@@ -342,6 +359,8 @@ void Flow::face_forces(double dt) {
 void Flow::hop(double dt) {
   (void)dt;
   const double nu = prm.nu;
+  const bool lim = prm.convection == kLimited;
+  const bool par = parallel();
   for (int c = 0; c < 3; ++c) {
     const int t[2] = {(c + 1) % 3, (c + 2) % 3};
     const long sc = stride(c);
@@ -359,7 +378,12 @@ void Flow::hop(double dt) {
     const double* idt[2] = {id[t[0]].data() + 1, id[t[1]].data() + 1};
     const double* twt[2] = {tw[t[0]].data() + 1, tw[t[1]].data() + 1};
     const int mx = g.nx + (c == 0), my = g.ny + (c == 1), mz = g.nz + (c == 2);
-#pragma omp parallel for collapse(2) schedule(static)
+    const int nc = n(c);
+    const bool perc = sides[2 * c] == static_cast<int>(Side::periodic);
+    const int ntt[2] = {n(t[0]), n(t[1])};
+    const bool pert[2] = {sides[2 * t[0]] == static_cast<int>(Side::periodic),
+                          sides[2 * t[1]] == static_cast<int>(Side::periodic)};
+#pragma omp parallel for collapse(2) schedule(static) if (par)
     for (int k = 0; k < mz; ++k)
       for (int j = 0; j < my; ++j) {
         const long P0 = g.index(0, j, k);
@@ -373,8 +397,28 @@ void Flow::hop(double dt) {
           }
           const int ic = c == 0 ? i : jk[c];
           const double uP = U[P], uE = U[P + sc], uW = U[P - sc];
-          // Along the component's own axis: control volume between the two cell centres.
-          double conv = 0.25 * ((uP + uE) * (uP + uE) - (uW + uP) * (uW + uP)) * idc[ic];
+          // Along the component's own axis: control volume between the two cell centres, whose
+          // faces (the cell centres ic - 1, ic) are midway between the velocity faces.
+          double conv;
+          if (!lim) {
+            conv = 0.25 * ((uP + uE) * (uP + uE) - (uW + uP) * (uW + uP)) * idc[ic];
+          } else {
+            const double FE = 0.5 * (uP + uE), FW = 0.5 * (uW + uP);  // advecting [m/s]
+            // Second upwind neighbours (faces ic + 2, ic - 2): periodic wrap, or none beyond
+            // the padded range (then the face is first-order upwind, see van_leer()).
+            double uEE = uE, uWW = uW;
+            if (FE < 0.0) {
+              if (ic + 2 <= nc) uEE = U[P + 2 * sc];
+              else if (perc) uEE = U[P + 2 * sc - static_cast<long>(nc) * sc];
+            }
+            if (FW >= 0.0) {
+              if (ic - 2 >= -1) uWW = U[P - 2 * sc];
+              else if (perc) uWW = U[P - 2 * sc + static_cast<long>(nc) * sc];
+            }
+            const double pE = FE >= 0.0 ? van_leer(uP, uE, uW, 0.5) : van_leer(uE, uP, uEE, 0.5);
+            const double pW = FW >= 0.0 ? van_leer(uW, uP, uWW, 0.5) : van_leer(uP, uW, uE, 0.5);
+            conv = (FE * pE - FW * pW) * idc[ic];
+          }
           // Off-diagonal part of the viscous term (its diagonal is in a_P).
           double off = (uE * ihc[ic] + uW * ihc[ic - 1]) * idc[ic];
           const double tc = twc[ic];
@@ -400,19 +444,52 @@ void Flow::hop(double dt) {
             const double vN = (1.0 - tc) * Vt[P - sc + s] + tc * Vt[P + s];
             const double vS = (1.0 - tc) * Vt[P - sc] + tc * Vt[P];
             const double tN = twt[q][jt + 1], tS = twt[q][jt];
-            const double uNf = (1.0 - tN) * uP + tN * uN;
-            const double uSf = (1.0 - tS) * uS + tS * uP;
+            double uNf = (1.0 - tN) * uP + tN * uN;
+            double uSf = (1.0 - tS) * uS + tS * uP;
+            if (lim) {
+              // Limited values at the faces N, S of the control volume; a face on the solid
+              // (mirror) keeps the linear value, which is the wall velocity there.
+              const std::uint8_t mHi = q == 0 ? kMirT0Hi : kMirT1Hi, mLo = q == 0 ? kMirT0Lo : kMirT1Lo;
+              const int ntq = ntt[q];
+              if (!(f & mHi)) {
+                if (vN >= 0.0) {
+                  uNf = van_leer(uP, uN, uS, tN);
+                } else {
+                  double uNN = uN;  // second upwind neighbour (cell jt + 2)
+                  if (jt + 2 <= ntq) {
+                    uNN = U[P + 2 * s];
+                    if (fl[P + s] & mHi) uNN = 2.0 * uNN - uN;  // mirror behind N
+                  } else if (pert[q]) {
+                    uNN = U[P + 2 * s - static_cast<long>(ntq) * s];
+                  }
+                  uNf = van_leer(uN, uP, uNN, 1.0 - tN);
+                }
+              }
+              if (!(f & mLo)) {
+                if (vS >= 0.0) {
+                  double uSS = uS;  // second upwind neighbour (cell jt - 2)
+                  if (jt - 2 >= -1) {
+                    uSS = U[P - 2 * s];
+                    if (fl[P - s] & mLo) uSS = 2.0 * uSS - uS;
+                  } else if (pert[q]) {
+                    uSS = U[P - 2 * s + static_cast<long>(ntq) * s];
+                  }
+                  uSf = van_leer(uS, uP, uSS, tS);
+                } else {
+                  uSf = van_leer(uP, uS, uN, 1.0 - tS);
+                }
+              }
+            }
             conv += (vN * uNf - vS * uSf) * iht[q][jt];
             off += (oN * idt[q][jt + 1] + oS * idt[q][jt]) * iht[q][jt];
           }
           O[P] = (B[P] + nu * off - conv) * IA[P];
         }
       }
-    const int nc = n(c);
     const int b1 = (c + 1) % 3, b2 = (c + 2) % 3;
     // Periodic duplicate faces (face n = face 0): the divergence of the last cell uses them.
     if (sides[2 * c] == static_cast<int>(Side::periodic)) {
-#pragma omp parallel for schedule(static)
+#pragma omp parallel for schedule(static) if (parallel())
       for (int q = 0; q < n(b2); ++q)
         for (int r = 0; r < n(b1); ++r) {
           int I[3];
@@ -426,7 +503,7 @@ void Flow::hop(double dt) {
     // Free-boundary normal faces: zero-gradient U~ (copy of the neighbouring face).
     for (int side = 0; side < 2; ++side) {
       if (sides[2 * c + side] != static_cast<int>(Side::free)) continue;
-#pragma omp parallel for schedule(static)
+#pragma omp parallel for schedule(static) if (parallel())
       for (int q = 0; q < n(b2); ++q)
         for (int r = 0; r < n(b1); ++r) {
           int I[3];
@@ -450,7 +527,7 @@ void Flow::free_bc_pressure() {
     for (int side = 0; side < 2; ++side) {
       if (sides[2 * a + side] != static_cast<int>(Side::free)) continue;
       const double* Ua = old[a].data();
-#pragma omp parallel for schedule(static)
+#pragma omp parallel for schedule(static) if (parallel())
       for (int q = 0; q < n(b2); ++q)
         for (int r = 0; r < n(b1); ++r) {
           int I[3];
@@ -488,7 +565,7 @@ double Flow::assemble_rhs(double dt) {
   const long rows = static_cast<long>(g.ny) * g.nz;
   const int nt = omp_get_max_threads();
   std::vector<double> part(nt, 0.0);
-#pragma omp parallel num_threads(nt)
+#pragma omp parallel num_threads(nt) if (parallel())
   {
     const int t = omp_get_thread_num(), tn = omp_get_num_threads();
     double acc = 0.0;
@@ -520,7 +597,7 @@ double Flow::assemble_rhs(double dt) {
     for (int side = 0; side < 2; ++side) {
       if (sides[2 * a + side] != static_cast<int>(Side::free)) continue;
       const std::uint8_t* fl = flag[a].data();
-#pragma omp parallel for schedule(static)
+#pragma omp parallel for schedule(static) if (parallel())
       for (int q = 0; q < n(b2); ++q)
         for (int r = 0; r < n(b1); ++r) {
           int I[3];
@@ -548,7 +625,7 @@ void Flow::correct(const std::vector<double>& ph_in) {
     const int na = n(a);
     const int b1 = (a + 1) % 3, b2 = (a + 2) % 3;
     const bool per = sides[2 * a] == static_cast<int>(Side::periodic);
-#pragma omp parallel for schedule(static)
+#pragma omp parallel for schedule(static) if (parallel())
     for (int q = -1; q <= n(b2); ++q)
       for (int r = -1; r <= n(b1); ++r) {
         int I[3];
@@ -579,7 +656,7 @@ void Flow::correct(const std::vector<double>& ph_in) {
     const double* idc = id[c].data() + 1;
     const double* IA = iap[c].data();
     const int mx = g.nx + (c == 0), my = g.ny + (c == 1), mz = g.nz + (c == 2);
-#pragma omp parallel for collapse(2) schedule(static)
+#pragma omp parallel for collapse(2) schedule(static) if (parallel())
     for (int k = 0; k < mz; ++k)
       for (int j = 0; j < my; ++j) {
         const long P0 = g.index(0, j, k);
@@ -618,7 +695,7 @@ double Flow::stable_dt() const {
   const double *U = vel[0].data(), *V = vel[1].data(), *W = vel[2].data();
   const long sy = g.sy, sz = g.sz;
   const double ax = active[0], ay = active[1], az = active[2];
-  const double rate = max_rows(g.ny, g.nz, [&](int j, int k) {
+  const double rate = max_rows(g.ny, g.nz, parallel(), [&](int j, int k) {
     double m = 0.0;
     const long P0 = g.index(0, j, k);
     for (int i = 0; i < g.nx; ++i) {

@@ -3,9 +3,22 @@
 //
 // Equations (paper eqs. 1-2, DESIGN section 4), kinematic pressure p [m^2/s^2]:
 //   div u = 0,   du/dt + div(u u) = -grad p + nu lap u + f.
-// Space: finite volumes on the MAC grid, second order: linear interpolation (central
-// differences, "Gauss linear" in OpenFOAM terms) for the convective fluxes, two-point
-// gradients for the viscous fluxes, conservative form, graded-grid weights.
+// Space: finite volumes on the MAC grid, second order, conservative form, graded-grid weights:
+// two-point gradients for the viscous fluxes; for the convective flux F phi through each face of
+// a velocity control volume, the advecting velocity F is the linear interpolant of the normal
+// velocities (as before, consistent with the discrete continuity) and the transported component
+// phi is, by FlowParams::convection,
+//   kLinear:  the linear interpolant (central differences, "Gauss linear" in OpenFOAM terms):
+//             second order but unbounded; at cell Reynolds numbers |u| h / nu >> 2 (the nozzle
+//             jets: 12.6 m/s x 0.25 mm / 1.34e-5 m^2/s = 235) it produces wiggles that the
+//             explicit convection amplifies nonlinearly (the default nozzle blew up at 1 ms);
+//   kLimited: van Leer's TVD limited value (van Leer 1974; Sweby 1984, flow.cpp van_leer()),
+//             phi_U + psi(r) (phi_lin - phi_U) from the upwind side of F: the linear value where
+//             the profile is smooth (second order), first-order upwind at extrema, never outside
+//             its two neighbours. Default for nozzle flows (cfd.convection = "limited").
+// Second upwind neighbours beyond the padded range wrap on periodic axes and are the upwind
+// value itself (upwind face) elsewhere; a face on a solid (mirror) keeps the linear value, i.e.
+// the wall velocity.
 // Time (PISO, Issa 1986, as icoFoam): the momentum equation of a face, implicit Euler,
 //   a_P u = u^n/dt + f + nu sum_nb w_nb u_nb - div(u u) - grad p = H(u) - grad p,
 // a_P = 1/dt + nu sum_nb w_nb (the viscous diagonal; a neighbour inside a solid counts twice,
@@ -18,8 +31,10 @@
 // implicit Euler; with m correctors each Fourier mode is amplified by
 //   G = (1/A) sum_{j<=m} J^j + J^(m+1),  A = dt a_P,  J = dt (viscous off-diagonal - convection)/A,
 // which is stable at any diffusion number for Courant numbers (sum over axes of |u| dt / h)
-// up to 1 for m = 1..3 and 0.8 beyond (the Python layer enforces it; tests/cfd/test_solver.py
-// checks it over the 3-D mode space). First order in time (as icoFoam's Euler), second order
+// up to 1 for m = 1..3 and 0.8 beyond with linear convection, and up to 0.5 for every m with
+// first-order upwind convection (J = -C (1 - e^{-i theta}) ...), which the limited scheme becomes
+// at extrema: its bound is 0.5 (the Python layer enforces both; tests/cfd/test_solver.py
+// checks them over the 3-D mode space). First order in time (as icoFoam's Euler), second order
 // in space. A transient dominated by viscosity (nu dt sum 4/h^2 >> 1) is damped more slowly than
 // by a converged implicit solve; the steady state does not depend on dt.
 #pragma once
@@ -57,6 +72,12 @@ enum FaceFlag : std::uint8_t {
   kMirT1Hi = 128,
 };
 
+// Convection schemes (FlowParams::convection).
+enum Convection : int {
+  kLinear = 0,   // central ("Gauss linear"): second order, unbounded (verification cases)
+  kLimited = 1,  // van Leer TVD (nozzle flows): second order where smooth, bounded at jumps
+};
+
 struct FlowParams {
   double nu = 1.343e-5;        // [m^2/s] kinematic viscosity
   double courant = 0.5;        // [-] max sum_d |u_d| dt / h_d
@@ -68,6 +89,7 @@ struct FlowParams {
   // [m^2/s^2] kinematic total pressure p0 of each free side (x-, x+, y-, y+, z-, z+)
   std::array<double, 6> p0 = {0.0, 0.0, 0.0, 0.0, 0.0, 0.0};
   double speed_limit = 1e30;   // [m/s] a speed above this counts as divergence
+  int convection = 1;          // kLinear (0) or kLimited (1, van Leer TVD), see the notes above
 };
 
 struct StepInfo {
@@ -129,6 +151,7 @@ class Flow {
   double assemble_rhs(double dt);  // returns the residual-normalisation floor
   void correct(const std::vector<double>& ph);
   int n(int a) const { return a == 0 ? g.nx : (a == 1 ? g.ny : g.nz); }
+  bool parallel() const { return static_cast<long>(g.cells()) > kOmpMinCells; }
   long stride(int a) const { return a == 0 ? 1 : (a == 1 ? g.sy : g.sz); }
 };
 

@@ -14,12 +14,16 @@ namespace {
 
 // Rows (j,k) of a level split into equal static blocks, one per thread: the same thread
 // count gives the same partition, hence bitwise reproducible sums.
+inline bool big(const Level& L) {
+  return static_cast<long>(L.nx) * L.ny * L.nz > kOmpMinCells;
+}
+
 template <class F>
 double reduce_rows(const Level& L, F&& row_sum) {
   const long rows = static_cast<long>(L.ny) * L.nz;
   const int nt = omp_get_max_threads();
   std::vector<double> part(nt, 0.0);
-#pragma omp parallel num_threads(nt)
+#pragma omp parallel num_threads(nt) if (big(L))
   {
     const int t = omp_get_thread_num();
     const int tn = omp_get_num_threads();
@@ -230,7 +234,7 @@ void Poisson::fill_periodic(int l, std::vector<double>& x) {
   const Level& L = lv_[l];
   double* a = x.data();
   if (L.per[0]) {
-#pragma omp parallel for schedule(static)
+#pragma omp parallel for schedule(static) if (big(L))
     for (int k = -1; k <= L.nz; ++k)
       for (int j = -1; j <= L.ny; ++j) {
         a[L.index(-1, j, k)] = a[L.index(L.nx - 1, j, k)];
@@ -238,7 +242,7 @@ void Poisson::fill_periodic(int l, std::vector<double>& x) {
       }
   }
   if (L.per[1]) {
-#pragma omp parallel for schedule(static)
+#pragma omp parallel for schedule(static) if (big(L))
     for (int k = -1; k <= L.nz; ++k)
       for (int i = -1; i <= L.nx; ++i) {
         a[L.index(i, -1, k)] = a[L.index(i, L.ny - 1, k)];
@@ -246,7 +250,7 @@ void Poisson::fill_periodic(int l, std::vector<double>& x) {
       }
   }
   if (L.per[2]) {
-#pragma omp parallel for schedule(static)
+#pragma omp parallel for schedule(static) if (big(L))
     for (int j = -1; j <= L.ny; ++j)
       for (int i = -1; i <= L.nx; ++i) {
         a[L.index(i, j, -1)] = a[L.index(i, j, L.nz - 1)];
@@ -263,7 +267,7 @@ void Poisson::apply(int l, std::vector<double>& xv, std::vector<double>& yv) {
   const double *cx = L.cx.data(), *cy = L.cy.data(), *cz = L.cz.data(), *dg = L.diag.data();
   const long sy = L.sy, sz = L.sz;
   const int nx = L.nx;
-#pragma omp parallel for collapse(2) schedule(static)
+#pragma omp parallel for collapse(2) schedule(static) if (big(L))
   for (int k = 0; k < L.nz; ++k)
     for (int j = 0; j < L.ny; ++j) {
       const long P0 = L.index(0, j, k);
@@ -283,7 +287,7 @@ void Poisson::smooth(int l, int colour) {
   const double *cx = L.cx.data(), *cy = L.cy.data(), *cz = L.cz.data(), *id = L.inv_diag.data();
   const long sy = L.sy, sz = L.sz;
   const int nx = L.nx;
-#pragma omp parallel for collapse(2) schedule(static)
+#pragma omp parallel for collapse(2) schedule(static) if (big(L))
   for (int k = 0; k < L.nz; ++k)
     for (int j = 0; j < L.ny; ++j) {
       const long P0 = L.index(0, j, k);
@@ -303,7 +307,7 @@ void Poisson::residual(int l) {
   apply(l, L.x, L.r);
   double* r = L.r.data();
   const double* b = L.b.data();
-#pragma omp parallel for collapse(2) schedule(static)
+#pragma omp parallel for collapse(2) schedule(static) if (big(L))
   for (int k = 0; k < L.nz; ++k)
     for (int j = 0; j < L.ny; ++j) {
       const long P0 = L.index(0, j, k);
@@ -338,7 +342,7 @@ void Poisson::vcycle(int l) {
   (void)rx;
   (void)ry;
   (void)rz;
-#pragma omp parallel for collapse(2) schedule(static)
+#pragma omp parallel for collapse(2) schedule(static) if (big(C))
   for (int K = 0; K < C.nz; ++K)
     for (int J = 0; J < C.ny; ++J)
       for (int I = 0; I < C.nx; ++I) {
@@ -362,7 +366,7 @@ void Poisson::vcycle(int l) {
   const double* wx = L.pw[0].data();
   const double* wy = L.pw[1].data();
   const double* wz = L.pw[2].data();
-#pragma omp parallel for collapse(2) schedule(static)
+#pragma omp parallel for collapse(2) schedule(static) if (big(L))
   for (int k = 0; k < L.nz; ++k)
     for (int j = 0; j < L.ny; ++j) {
       const long P0 = L.index(0, j, k);
@@ -413,7 +417,7 @@ void Poisson::project(std::vector<double>& v) {
                         return s;
                       }) /
                       static_cast<double>(nfluid_);
-#pragma omp parallel for collapse(2) schedule(static)
+#pragma omp parallel for collapse(2) schedule(static) if (big(L))
   for (int k = 0; k < L.nz; ++k)
     for (int j = 0; j < L.ny; ++j) {
       const long P0 = L.index(0, j, k);
@@ -439,7 +443,7 @@ SolveStats Poisson::solve(std::vector<double>& x, std::vector<double>& b, double
   const double* pb = b.data();
   const double* pq = cg_q_.data();
   double* pr = r.data();
-#pragma omp parallel for collapse(2) schedule(static)
+#pragma omp parallel for collapse(2) schedule(static) if (big(L))
   for (int k = 0; k < L.nz; ++k)
     for (int j = 0; j < L.ny; ++j) {
       const long P0 = L.index(0, j, k);
@@ -465,7 +469,7 @@ SolveStats Poisson::solve(std::vector<double>& x, std::vector<double>& b, double
     double* px = x.data();
     double* pd = cg_d_.data();
     double* qq = cg_q_.data();
-#pragma omp parallel for collapse(2) schedule(static)
+#pragma omp parallel for collapse(2) schedule(static) if (big(L))
     for (int k = 0; k < L.nz; ++k)
       for (int j = 0; j < L.ny; ++j) {
         const long P0 = L.index(0, j, k);
@@ -487,7 +491,7 @@ SolveStats Poisson::solve(std::vector<double>& x, std::vector<double>& b, double
     const double beta = rz_new / rz;
     rz = rz_new;
     const double* pz = z.data();
-#pragma omp parallel for collapse(2) schedule(static)
+#pragma omp parallel for collapse(2) schedule(static) if (big(L))
     for (int k = 0; k < L.nz; ++k)
       for (int j = 0; j < L.ny; ++j) {
         const long P0 = L.index(0, j, k);

@@ -28,6 +28,11 @@
 
 namespace powderstream::cfd {
 
+// Loops over fewer cells than this run on one thread (an OpenMP region costs more than the
+// work on a small grid or a coarse multigrid level, above all on a shared machine). The
+// decision depends only on the grid, so a run stays bitwise reproducible per thread count.
+constexpr long kOmpMinCells = 32768;
+
 struct Level {
   int nx = 0, ny = 0, nz = 0;
   long sy = 0, sz = 0;

@@ -624,6 +624,11 @@ class CFDSpec(Section):
     pressure_max_iterations: Int(ge=1, le=100000, help="iteration limit of the pressure solve") = 500
     steady_tolerance: Dimless(gt=0, lt=1, help="steady gas state: relative change per step to stop") = 1e-5
     steady_max_steps: Int(ge=0, le=10_000_000, help="steady gas state: step limit (0 = no steady start)") = 20000
+    convection: Literal["limited", "linear"] = Field(
+        "limited",
+        description="gas convection scheme: 'limited' (van Leer TVD, bounded, courant <= 0.5; nozzle "
+        "flows) or 'linear' (central, unbounded at high cell Reynolds numbers; verification cases)",
+    )
     reference_pressure: Q(
         "Pa", ge=-1e7, le=1e7,
         help="p0 of the total-pressure free boundary (gauge; kinematic p0/rho inside the solver)",

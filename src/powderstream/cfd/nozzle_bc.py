@@ -27,7 +27,7 @@ import numpy as np
 from ..errors import CaseError
 from .grid import Grid
 
-__all__ = ["nozzle_masks", "apply_outlets", "build_nozzle_solver", "outlet_flows"]
+__all__ = ["nozzle_masks", "apply_outlets", "build_nozzle_solver", "outlet_flows", "steady_time_bound"]
 
 
 def nozzle_masks(grid: Grid, nozzle: Any) -> tuple[np.ndarray, np.ndarray]:
@@ -38,15 +38,19 @@ def nozzle_masks(grid: Grid, nozzle: Any) -> tuple[np.ndarray, np.ndarray]:
     owner = np.full(grid.cells, -1, dtype=np.int32)
     for o_idx, o in enumerate(nozzle.outlets):
         if o.kind == "annulus":
-            raise CaseError(
-                "nozzle.kind", "annular",
-                "the native CFD solver supports discrete-jet nozzles (with or without the central "
-                "shielding outlet) in this version; use kind = 'discrete'",
-            )
-        rel = pts - o.centre
-        along = rel @ o.axis
-        perp2 = np.einsum("ij,ij->i", rel, rel) - along * along
-        behind = (along < 0.0) & (perp2 <= o.radius**2)
+            # Meridian coordinates of the slit (nozzle.outlets.AnnularOutlet): behind the band
+            # (along its local axis) and within half the gap across it.
+            rho = np.hypot(pts[:, 0], pts[:, 1])
+            sa, ca = math.sin(o.jet_angle), math.cos(o.jet_angle)
+            du, dv = rho - o.mid_radius, pts[:, 2] - o.mid_z
+            along = -sa * du + ca * dv
+            across = ca * du + sa * dv
+            behind = (along < 0.0) & (np.abs(across) <= 0.5 * o.gap)
+        else:
+            rel = pts - o.centre
+            along = rel @ o.axis
+            perp2 = np.einsum("ij,ij->i", rel, rel) - along * along
+            behind = (along < 0.0) & (perp2 <= o.radius**2)
         owner[behind & (owner < 0)] = o_idx
     owner = owner.reshape(grid.shape)
     solid |= owner >= 0
@@ -76,7 +80,11 @@ def apply_outlets(solver: Any, nozzle: Any, owner: np.ndarray) -> list[dict]:
     # Wall velocity (U a) of every bore cell, zero elsewhere.
     wall = np.zeros(g.shape + (3,))
     for o_idx, o in enumerate(nozzle.outlets):
-        wall[owner == o_idx] = o.mean_speed * o.axis
+        sel = owner == o_idx
+        if o.kind == "annulus":  # the local axis of the slit at each bore cell
+            wall[sel] = o.mean_speed * o.axis_at(g.cell_centre_points()[sel])
+        else:
+            wall[sel] = o.mean_speed * o.axis
     areas = (
         g.dz[:, None, None] * g.dy[None, :, None],  # x-faces (broadcast over i)
         g.dz[:, None, None] * g.dx[None, None, :],  # y-faces
@@ -93,12 +101,22 @@ def apply_outlets(solver: Any, nozzle: Any, owner: np.ndarray) -> list[dict]:
             # +c normal (solid below, fluid above) or -c normal (fluid below, solid above)
             plus = (own_lo == o_idx) & ~s_hi
             minus = (own_hi == o_idx) & ~s_lo
-            ac = float(o.axis[c])
             area = np.broadcast_to(_interior_area(areas[c], c, g), plus.shape)
-            sel_p = plus & (ac > 0.0)
-            sel_m = minus & (ac < 0.0)
-            q_mesh += float(np.sum(area[sel_p]) * ac * o.mean_speed - np.sum(area[sel_m]) * ac * o.mean_speed)
-            per_comp.append((sel_p, sel_m, plus, minus))
+            if o.kind == "annulus":
+                # the local axis component a_c at each face centre (zero off the outlet faces)
+                ac = np.zeros(plus.shape)
+                on = plus | minus
+                ac[on] = o.axis_at(_face_points(g, c)[on])[:, c]
+                sel_p = plus & (ac > 0.0)
+                sel_m = minus & (ac < 0.0)
+                q_mesh += float(np.sum(area[sel_p] * ac[sel_p]) * o.mean_speed
+                                - np.sum(area[sel_m] * ac[sel_m]) * o.mean_speed)
+            else:
+                ac = float(o.axis[c])
+                sel_p = plus & (ac > 0.0)
+                sel_m = minus & (ac < 0.0)
+                q_mesh += float(np.sum(area[sel_p]) * ac * o.mean_speed - np.sum(area[sel_m]) * ac * o.mean_speed)
+            per_comp.append((sel_p, sel_m, plus, minus, ac))
         if q_mesh <= 0.0:
             raise CaseError(
                 "domain.grid.spacing", g.min_spacing,
@@ -107,11 +125,13 @@ def apply_outlets(solver: Any, nozzle: Any, owner: np.ndarray) -> list[dict]:
         scale = o.volumetric_flow / q_mesh
         nfaces = 0
         for c in range(3):
-            sel_p, sel_m, plus, minus = per_comp[c]
+            sel_p, sel_m, plus, minus, ac = per_comp[c]
             vel = _interior(solver.velocity(c), 2 - c)
-            val = scale * o.mean_speed * float(o.axis[c])
             vel[plus | minus] = 0.0
-            vel[sel_p | sel_m] = val
+            if o.kind == "annulus":
+                vel[sel_p | sel_m] = (scale * o.mean_speed) * ac[sel_p | sel_m]
+            else:
+                vel[sel_p | sel_m] = scale * o.mean_speed * ac
             nfaces += int(sel_p.sum() + sel_m.sum())
             sel_all.append((c, sel_p | sel_m))
         report.append({"name": o.name, "faces": nfaces, "scale": scale, "flow": o.volumetric_flow})
@@ -124,6 +144,14 @@ def apply_outlets(solver: Any, nozzle: Any, owner: np.ndarray) -> list[dict]:
         vel[inside] = 0.5 * (w_lo + w_hi)[inside]
     solver.refresh()
     return report
+
+
+def _face_points(g: Grid, c: int) -> np.ndarray:
+    """(..., 3) centres [m] of the interior faces of component c (the shape of ``_pairs``)."""
+    xs = [g.x_centres, g.y_centres, g.z_centres]
+    xs[c] = g.faces(c)[1:-1]
+    zz, yy, xx = np.meshgrid(xs[2], xs[1], xs[0], indexing="ij")
+    return np.stack([xx, yy, zz], axis=-1)
 
 
 def _interior_area(area: np.ndarray, c: int, g: Grid) -> np.ndarray:
@@ -167,17 +195,36 @@ def _check_outlets(grid: Grid, nozzle: Any, case: Any) -> None:
                 f"z [{rim[:, 2].min() * 1e3:.3g}, {rim[:, 2].max() * 1e3:.3g}] mm): it must lie inside the box "
                 f"with 2 cells to spare",
             )
-        # Resolution: the local cell size at the outlet centre along the three axes.
-        h = max(
-            float(np.interp(o.centre[a], grid.centres(a), grid.widths(a))) for a in range(3)
-        )
-        if o.diameter < 4.0 * h * (1.0 - 1e-9):
+        # Resolution: the cells the outlet covers (those holding its rim and centre), per axis
+        # their mean width, the largest over the axes; the width across the outlet is its
+        # diameter, or the gap of an annular slit. Relative tolerance 1e-6: a spacing of exactly
+        # d/4 is accepted whatever the round-off of the face coordinates.
+        width, what = (o.gap, "gap") if o.kind == "annulus" else (o.diameter, "diameter")
+        pts = np.vstack([rim, o.centre[None, :]]) if o.kind != "annulus" else rim
+        h = 0.0
+        for a in range(3):
+            f = grid.faces(a)
+            idx = np.clip(np.searchsorted(f, pts[:, a], side="right") - 1, 0, f.size - 2)
+            h = max(h, float(np.mean(np.diff(f)[idx])))
+        if width < 4.0 * h * (1.0 - 1e-6):
             raise CaseError(
                 "domain.grid.spacing", case.domain.grid.spacing,
-                f"the grid cannot resolve outlet {o.name}: diameter {o.diameter * 1e3:.4g} mm spans "
-                f"{o.diameter / h:.3g} cells of {h * 1e3:.4g} mm, at least 4 are needed "
-                f"(spacing <= {o.diameter / 4 * 1e3:.4g} mm)",
+                f"the grid cannot resolve outlet {o.name}: {what} {width * 1e3:.4g} mm spans "
+                f"{width / h:.3g} cells of {h * 1e3:.4g} mm, at least 4 are needed "
+                f"(spacing <= {width / 4 * 1e3:.4g} mm)",
             )
+
+
+STEADY_FLOW_THROUGHS = 3.0
+
+
+def steady_time_bound(case: Any, u_max: float, grid: Grid) -> float:
+    """[s] simulated-time bound of the steady gas start: ``STEADY_FLOW_THROUGHS`` (3)
+    flow-through times of the box height at the fastest outlet speed, 3 (z_end - z_min) / u_max
+    (6.2 ms for the default nozzle: 26 mm at 12.6 m/s). A laminar jet at these Reynolds numbers
+    can stay unsteady; after three passages of the jet through the box its start-up transient has
+    left the domain and the state is statistically steady (cfd.steady_tolerance may never be met)."""
+    return STEADY_FLOW_THROUGHS * (grid.z_faces[-1] - grid.z_faces[0]) / u_max
 
 
 def build_nozzle_solver(cls: Any, case: Any, nozzle: Any | None = None, grid: Grid | None = None) -> Any:
@@ -201,8 +248,9 @@ def build_nozzle_solver(cls: Any, case: Any, nozzle: Any | None = None, grid: Gr
         correctors=case.cfd.piso_correctors, pressure_tolerance=case.cfd.pressure_tolerance,
         pressure_max_iterations=case.cfd.pressure_max_iterations,
         reference_pressure=case.cfd.reference_pressure / rho,
-        speed_limit=100.0 * u_max,
+        speed_limit=100.0 * u_max, convection=case.cfd.convection,
     )
+    solver.steady_max_time = steady_time_bound(case, u_max, grid)
     free_faces = sum(int(((f & 2) != 0).sum()) for f in solver.flags)
     if free_faces == 0:
         raise CaseError(

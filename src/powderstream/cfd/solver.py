@@ -18,6 +18,7 @@ fixed velocity (the nozzle outlets, :mod:`powderstream.cfd.nozzle_bc`).
 
 from __future__ import annotations
 
+import logging
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -28,7 +29,9 @@ import numpy as np
 from ..errors import CaseError, SimulationError
 from .grid import Grid
 
-__all__ = ["FlowSolver", "SteadyResult", "SIDES"]
+__all__ = ["FlowSolver", "SteadyResult", "SIDES", "CONVECTION"]
+
+log = logging.getLogger("powderstream.cfd")
 
 SIDES = ("x-", "x+", "y-", "y+", "z-", "z+")
 _KIND = {"wall": 0, "free": 1, "periodic": 2}
@@ -37,13 +40,22 @@ _KIND = {"wall": 0, "free": 1, "periodic": 2}
 FIXED, FREE_BC, DUP, INSIDE = 1, 2, 4, 8
 
 
-def max_stable_courant(correctors: int) -> float:
+CONVECTION = {"linear": 0, "limited": 1}
+
+
+def max_stable_courant(correctors: int, convection: str = "linear") -> float:
     """Largest Courant number for which predictor + m = ``correctors`` PISO corrections amplify
     no Fourier mode at any diffusion number: G = (1/A) sum_{j<=m} J^j + J^(m+1) with
-    A = 1 + dt nu sum 2/h^2 and J = dt (viscous off-diagonal - central convection) / A
-    (cpp/cfd/flow.hpp); checked over the 3-D mode space by tests/cfd/test_solver.py. 1 for
-    m = 1..3 (m = 2 is the default), 0.8 for m = 4 and 8 where a mode grows at 1; 0.8 is
-    used for every m >= 4."""
+    A = 1 + dt nu sum 2/h^2 and J = dt (viscous off-diagonal - explicit convection) / A
+    (cpp/cfd/flow.hpp); checked over the 3-D mode space by tests/cfd/test_solver.py.
+
+    ``"linear"`` (central convection): 1 for m = 1..3 (m = 2 is the default), 0.8 for m = 4 and
+    8 where a mode grows at 1; 0.8 is used for every m >= 4. ``"limited"``: the van Leer scheme
+    is central where smooth and first-order upwind at extrema; with upwind convection,
+    J = -C (1 - e^{-i theta}), the mode theta = pi has J = -2C and G = 1 - 2C + 4C^2 - 8C^3 for
+    m = 2, which leaves the unit disk above C = 1/2 (|G| = 1.65 at 0.75); 0.5 for every m."""
+    if convection == "limited":
+        return 0.5
     return 1.0 if correctors <= 3 else 0.8
 
 
@@ -61,6 +73,9 @@ class SteadyResult:
     steps: int
     change: float  # last relative change per step
     time: float  # [s] simulated time
+    # why it stopped: "converged" (change < tolerance), "max_time" (the bounded simulated time:
+    # statistically steady, not converged) or "max_steps"
+    reason: str = "max_steps"
 
 
 class FlowSolver:
@@ -71,7 +86,9 @@ class FlowSolver:
     (a cavity lid); ``solid`` (nz, ny, nx) bool; ``courant`` in (0, 1]; ``max_timestep`` [s];
     ``correctors`` >= 2; ``pressure_tolerance`` (relative residual of each pressure solve);
     ``reference_pressure`` kinematic p0 [m^2/s^2] of the free sides (a number or a dict per side); ``speed_limit`` [m/s] above which a run counts
-    as diverged; ``keys`` maps the parameter names to case keys for error messages.
+    as diverged; ``keys`` maps the parameter names to case keys for error messages;
+    ``convection`` "limited" (van Leer TVD, bounded, Courant <= 0.5; the default) or "linear"
+    (central, the verification cases; Courant <= 1), see cpp/cfd/flow.hpp.
     """
 
     def __init__(
@@ -90,6 +107,7 @@ class FlowSolver:
         reference_pressure: float | dict[str, float] = 0.0,
         speed_limit: float | None = None,
         keys: dict[str, str] | None = None,
+        convection: str = "limited",
     ):
         self.keys = {
             "nu": "gas.viscosity",
@@ -98,6 +116,7 @@ class FlowSolver:
             "correctors": "cfd.piso_correctors",
             "pressure_tolerance": "cfd.pressure_tolerance",
             "pressure_max_iterations": "cfd.pressure_max_iterations",
+            "convection": "cfd.convection",
         }
         self.keys.update(keys or {})
         k = self.keys
@@ -109,12 +128,15 @@ class FlowSolver:
             raise CaseError(k["max_timestep"], max_timestep, "accepted range: > 0 [s]")
         if int(correctors) != correctors or not (1 <= correctors <= 10):
             raise CaseError(k["correctors"], correctors, "accepted range: integer 1..10 (2 as icoFoam)")
-        c_max = max_stable_courant(int(correctors))
+        if convection not in CONVECTION:
+            raise CaseError(k["convection"], convection, f"must be one of {tuple(CONVECTION)}")
+        c_max = max_stable_courant(int(correctors), convection)
         if courant > c_max:
             raise CaseError(
                 k["courant"], courant,
-                f"with {k['correctors']} = {int(correctors)} the PISO scheme (explicit H, "
-                f"cpp/cfd/flow.hpp) is stable up to courant = {c_max:g}: accepted range 0 < courant <= {c_max:g}",
+                f"with {k['correctors']} = {int(correctors)} and {k['convection']} = '{convection}' the "
+                f"PISO scheme (explicit H, cpp/cfd/flow.hpp) is stable up to courant = {c_max:g}: "
+                f"accepted range 0 < courant <= {c_max:g}",
             )
         if not (0.0 < pressure_tolerance < 1.0):
             raise CaseError(k["pressure_tolerance"], pressure_tolerance, "accepted range: 0 < tol < 1")
@@ -163,6 +185,8 @@ class FlowSolver:
             p0 = [float(reference_pressure)] * 6
         prm.p0 = p0
         prm.speed_limit = float(speed_limit) if speed_limit is not None else 1e30
+        prm.convection = CONVECTION[convection]
+        self.convection = convection
         self._flow = cfd.Flow(
             grid.x_faces, grid.y_faces, grid.z_faces,
             [_KIND[b[s]] for s in SIDES],
@@ -187,6 +211,9 @@ class FlowSolver:
             f[2][1 : nz + 2, 1 : ny + 1, 1 : nx + 1],
         )
         self.last_info = None
+        # [s] bound of the simulated time of run_steady when it is not given (None: no bound);
+        # from_case sets a few flow-through times of the domain (nozzle_bc.steady_time_bound)
+        self.steady_max_time: float | None = None
 
     # ------------------------------------------------------------------ fields
     @property
@@ -327,11 +354,21 @@ class FlowSolver:
         max_steps: int = 20000,
         callback: Callable[[int, Any], None] | None = None,
         min_steps: int = 10,
+        max_time: float | None = None,
     ) -> SteadyResult:
         """Run the gas alone until the relative change per step, max |u^{n+1} - u^n| / max |u|,
-        falls below ``tolerance`` (case: ``cfd.steady_tolerance``), at most ``max_steps``."""
+        falls below ``tolerance`` (case: ``cfd.steady_tolerance``), at most ``max_steps`` steps
+        and at most ``max_time`` [s] of simulated time (None: ``self.steady_max_time``, which
+        ``from_case`` sets to a few flow-through times of the domain).
+
+        A laminar jet at the nozzle's Reynolds numbers may stay unsteady and never reach the
+        tolerance; after the bounded time its state is statistically steady: the run stops
+        with a logged warning and ``reason = "max_time"``, never an error."""
+        if max_time is None:
+            max_time = self.steady_max_time
         change = math.inf
         n = 0
+        t0 = self.time
         while n < max_steps:
             info = self.step()
             n += 1
@@ -339,8 +376,14 @@ class FlowSolver:
             if callback is not None:
                 callback(n, info)
             if n >= min_steps and change < tolerance:
-                return SteadyResult(True, n, change, self.time)
-        return SteadyResult(False, n, change, self.time)
+                return SteadyResult(True, n, change, self.time, "converged")
+            if max_time is not None and self.time - t0 >= max_time * (1 - 1e-12):
+                log.warning(
+                    "steady gas start: statistically steady, not converged: stopped after %.4g ms "
+                    "(%d steps, the bound of a few flow-through times) at a change per step of %.3g "
+                    "(cfd.steady_tolerance = %.3g)", (self.time - t0) * 1e3, n, change, tolerance)
+                return SteadyResult(False, n, change, self.time, "max_time")
+        return SteadyResult(False, n, change, self.time, "max_steps")
 
     # ------------------------------------------------------------------ persistence
     def state(self) -> dict[str, np.ndarray]:
@@ -359,6 +402,8 @@ class FlowSolver:
                                 self.params.p_tol, self.params.p_max_iter,
                                 self.params.speed_limit]),
             "p0": np.array(self.params.p0),
+            "convection": np.array(self.convection),
+            **({} if self.steady_max_time is None else {"steady_max_time": np.array(self.steady_max_time)}),
         }
 
     def save(self, path: str | Path) -> Path:
@@ -384,7 +429,10 @@ class FlowSolver:
             correctors=int(prm[2]), pressure_tolerance=float(prm[3]),
             pressure_max_iterations=int(prm[4]), speed_limit=float(prm[5]),
             reference_pressure={side: float(v) for side, v in zip(SIDES, d["p0"])},
+            convection=str(d["convection"]) if "convection" in d else "linear",
         )
+        if "steady_max_time" in d:
+            s.steady_max_time = float(d["steady_max_time"])
         s.load_fields(d)
         return s
 
@@ -419,7 +467,7 @@ class FlowSolver:
         g = self.grid
         b = ", ".join(f"{s} {self.boundaries[s]}" for s in SIDES)
         return (
-            f"FlowSolver (PISO, {self.params.correctors} correctors, MAC grid)\n"
+            f"FlowSolver (PISO, {self.params.correctors} correctors, {self.convection} convection, MAC grid)\n"
             f"├── {g!r}\n├── nu = {self.nu:.4g} m^2/s, courant {self.params.courant:g}, "
             f"max dt {self.params.max_dt:g} s, pressure tol {self.params.p_tol:g}\n"
             f"├── boundaries: {b}\n"

@@ -1,7 +1,12 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
 """Steady start (DESIGN section 4): run the gas of a case alone until the relative change per
-step falls below ``cfd.steady_tolerance`` (at most ``cfd.steady_max_steps``), save the state, and
-start coupled runs from it with :meth:`FlowSolver.load` or :func:`load_or_compute`."""
+step falls below ``cfd.steady_tolerance``, or after a bounded simulated time of three
+flow-through times of the box at the fastest outlet speed (:func:`.nozzle_bc.steady_time_bound`;
+6.2 ms for the default nozzle), at most ``cfd.steady_max_steps`` steps; save the state, and start
+coupled runs from it with :meth:`FlowSolver.load` or :func:`load_or_compute`. A laminar jet at
+the nozzle's Reynolds numbers can stay unsteady (the change per step levels off near 1e-2); the
+time bound then ends the start with a warning "statistically steady, not converged" and
+``SteadyResult.reason = "max_time"``, never an error."""
 
 from __future__ import annotations
 

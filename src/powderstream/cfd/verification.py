@@ -25,13 +25,14 @@ def diffusive_dt(grid: Grid, nu: float, number: float = 0.5) -> float:
     return number / (nu * inv)
 
 
-def cavity(n: int, re: float, tolerance: float = 1e-7, max_steps: int = 200000, courant: float = 0.5) -> FlowSolver:
+def cavity(n: int, re: float, tolerance: float = 1e-7, max_steps: int = 200000, courant: float = 0.5,
+           convection: str = "linear") -> FlowSolver:
     """2-D lid-driven cavity (unit square, lid y = 1 at speed 1 along +x, nu = 1/Re) on an n x n
     grid, one periodic cell in z, run from rest to a steady state (relative change per step
-    below ``tolerance``)."""
+    below ``tolerance``). Central ("linear") convection by default, the scheme of Ghia et al."""
     g = Grid.uniform((0, 0, 0), (1, 1, 1.0 / n), (n, n, 1), periodic=(False, False, True))
     s = FlowSolver(g, 1.0 / re, wall_velocity={"y+": (1.0, 0.0, 0.0)}, max_timestep=1.0,
-                   courant=courant, pressure_tolerance=1e-8)
+                   courant=courant, pressure_tolerance=1e-8, convection=convection)
     res = s.run_steady(tolerance=tolerance, max_steps=max_steps)
     s.steady_result = res
     return s
@@ -75,12 +76,15 @@ def cavity_errors(s: FlowSolver, re: int) -> dict[str, float]:
     }
 
 
-def taylor_green_error(n: int, nu: float = 0.01, t_end: float = 1.0, dt: float | None = None) -> float:
+def taylor_green_error(n: int, nu: float = 0.01, t_end: float = 1.0, dt: float | None = None,
+                       convection: str = "linear", norm: str = "max") -> float:
     """Max-norm error of u against the decaying Taylor-Green vortex u = sin x cos y e^{-2 nu t},
-    v = -cos x sin y e^{-2 nu t} on the periodic box [0, 2 pi]^2 (n x n, one cell in z)."""
+    v = -cos x sin y e^{-2 nu t} on the periodic box [0, 2 pi]^2 (n x n, one cell in z).
+    ``norm``: "max" or "l1" (mean absolute error)."""
     L = 2 * math.pi
     g = Grid.uniform((0, 0, 0), (L, L, L / n), (n, n, 1), periodic=(True, True, True))
-    s = FlowSolver(g, nu, max_timestep=1.0, pressure_tolerance=1e-8, pressure_max_iterations=2000)
+    s = FlowSolver(g, nu, max_timestep=1.0, pressure_tolerance=1e-8, pressure_max_iterations=2000,
+                   convection=convection)
     xf, yc = g.x_faces, g.y_centres
     s.u[0] = np.sin(xf)[None, :] * np.cos(yc)[:, None]
     s.v[0] = -np.cos(g.x_centres)[None, :] * np.sin(g.y_faces)[:, None]
@@ -93,7 +97,8 @@ def taylor_green_error(n: int, nu: float = 0.01, t_end: float = 1.0, dt: float |
             s.step(t_end / steps)
     decay = math.exp(-2 * nu * s.time)
     ue = np.sin(xf)[None, :] * np.cos(yc)[:, None] * decay
-    return float(np.abs(s.u[0] - ue).max())
+    err = np.abs(s.u[0] - ue)
+    return float(err.max() if norm == "max" else err.mean())
 
 
 def channel_profile_error(n: int, driving: str = "force", nu: float = 1.0, t_end: float = 2.0) -> tuple[float, FlowSolver]:
