@@ -85,6 +85,8 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--window", type=float, default=10e-3, help="simulated time [s] (issue: 10 ms)")
     ap.add_argument("--threads", type=int, default=1)
+    ap.add_argument("--flight-step", type=float, default=None,
+                    help="dem.flight_step [s] (upper bound of the large step; default: the case's)")
     args = ap.parse_args()
     core_common.set_threads(args.threads)
     points = {
@@ -96,6 +98,8 @@ def main() -> None:
         for name, over in points.items():
             case = Case.default()
             case.coupling.mode = "ballistic"
+            if args.flight_step is not None:
+                case.dem.flight_step = args.flight_step
             if over:
                 case.powder.mass_flow = over["mass_flow"]
                 case.nozzle.carrier_gas_flow = over["carrier"]
@@ -134,7 +138,8 @@ def main() -> None:
             f"{e['pp_time_shift_steps_max']:.0f} | "
             f"{e.get('crossing_velocity_rel_median', float('nan')):.1e} / {e.get('crossing_velocity_rel_p99', float('nan')):.1e} |")
     lines += ["", "Targets (issue 3): >= 200x at the default mass flow, >= 50x at 50 g/min with 2 L/min."]
-    write("multirate_speedup", {"results": res}, "\n".join(lines))
+    tag = "" if args.flight_step is None else f"_flight{args.flight_step * 1e6:g}us"
+    write("multirate_speedup" + tag, {"results": res}, "\n".join(lines))
 
 
 if __name__ == "__main__":
