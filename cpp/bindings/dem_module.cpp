@@ -47,6 +47,35 @@ nb::ndarray<nb::numpy, T> copy1(const std::vector<T>& v) {
   return out_array(std::vector<T>(v), {v.size()});
 }
 
+// The columns that a plane crossing and a removal share (time, position, velocity, radius, id,
+// collision count), plus the one integer column that tells them apart (`key`: the plane index or
+// the boundary index), as numpy arrays in a dict.
+template <class Event, class KeyOf>
+nb::dict particle_events(const std::vector<Event>& ev, const char* key, KeyOf key_of) {
+  const size_t n = ev.size();
+  std::vector<double> t(n), pos(3 * n), vel(3 * n), r(n);
+  std::vector<int64_t> id(n);
+  std::vector<int32_t> k32(n), nc(n);
+  for (size_t k = 0; k < n; ++k) {
+    t[k] = ev[k].t;
+    pos[3 * k] = ev[k].pos.x; pos[3 * k + 1] = ev[k].pos.y; pos[3 * k + 2] = ev[k].pos.z;
+    vel[3 * k] = ev[k].vel.x; vel[3 * k + 1] = ev[k].vel.y; vel[3 * k + 2] = ev[k].vel.z;
+    r[k] = ev[k].radius;
+    id[k] = ev[k].id;
+    k32[k] = key_of(ev[k]);
+    nc[k] = ev[k].ncoll;
+  }
+  nb::dict d;
+  d[key] = out_array(std::move(k32), {n});
+  d["time"] = out_array(std::move(t), {n});
+  d["position"] = out_array(std::move(pos), {n, 3});
+  d["velocity"] = out_array(std::move(vel), {n, 3});
+  d["radius"] = out_array(std::move(r), {n});
+  d["collisions"] = out_array(std::move(nc), {n});
+  d["id"] = out_array(std::move(id), {n});
+  return d;
+}
+
 void check_rows(size_t n, const CArr& a, const char* what) {
   if (a.size() != 3 * n) throw std::invalid_argument(std::string(what) + " must have shape (n, 3)");
 }
@@ -260,56 +289,14 @@ NB_MODULE(_dem, m) {
                if (a.t != b.t) return a.t < b.t;
                return a.id != b.id ? a.id < b.id : a.plane < b.plane;
              });
-             const size_t n = ev.size();
-             std::vector<double> t(n), pos(3 * n), vel(3 * n), r(n);
-             std::vector<int64_t> id(n);
-             std::vector<int32_t> pl(n), nc(n);
-             for (size_t k = 0; k < n; ++k) {
-               t[k] = ev[k].t;
-               pos[3 * k] = ev[k].pos.x; pos[3 * k + 1] = ev[k].pos.y; pos[3 * k + 2] = ev[k].pos.z;
-               vel[3 * k] = ev[k].vel.x; vel[3 * k + 1] = ev[k].vel.y; vel[3 * k + 2] = ev[k].vel.z;
-               r[k] = ev[k].radius;
-               id[k] = ev[k].id;
-               pl[k] = ev[k].plane;
-               nc[k] = ev[k].ncoll;
-             }
-             nb::dict d;
-             d["plane"] = out_array(std::move(pl), {n});
-             d["time"] = out_array(std::move(t), {n});
-             d["position"] = out_array(std::move(pos), {n, 3});
-             d["velocity"] = out_array(std::move(vel), {n, 3});
-             d["radius"] = out_array(std::move(r), {n});
-             d["collisions"] = out_array(std::move(nc), {n});
-             d["id"] = out_array(std::move(id), {n});
-             return d;
+             return particle_events(ev, "plane", [](const Crossing& c) { return c.plane; });
            },
            nb::arg("clear") = false)
       .def("take_removals",
            [](System& s, bool clear) {
              auto ev = s.removals;
              if (clear) s.removals.clear();
-             const size_t n = ev.size();
-             std::vector<double> t(n), pos(3 * n), vel(3 * n), r(n);
-             std::vector<int64_t> id(n);
-             std::vector<int32_t> b(n), nc(n);
-             for (size_t k = 0; k < n; ++k) {
-               t[k] = ev[k].t;
-               pos[3 * k] = ev[k].pos.x; pos[3 * k + 1] = ev[k].pos.y; pos[3 * k + 2] = ev[k].pos.z;
-               vel[3 * k] = ev[k].vel.x; vel[3 * k + 1] = ev[k].vel.y; vel[3 * k + 2] = ev[k].vel.z;
-               r[k] = ev[k].radius;
-               id[k] = ev[k].id;
-               b[k] = ev[k].boundary;
-               nc[k] = ev[k].ncoll;
-             }
-             nb::dict d;
-             d["time"] = out_array(std::move(t), {n});
-             d["boundary"] = out_array(std::move(b), {n});
-             d["id"] = out_array(std::move(id), {n});
-             d["position"] = out_array(std::move(pos), {n, 3});
-             d["velocity"] = out_array(std::move(vel), {n, 3});
-             d["radius"] = out_array(std::move(r), {n});
-             d["collisions"] = out_array(std::move(nc), {n});
-             return d;
+             return particle_events(ev, "boundary", [](const auto& e) { return e.boundary; });
            },
            nb::arg("clear") = false);
 }

@@ -7,54 +7,9 @@
 20.0
 """
 
-from .model import (
-    AzimuthLaw,
-    Case,
-    CFDSpec,
-    CouplingSpec,
-    DEMSpec,
-    DomainSpec,
-    GasSpec,
-    GridSpec,
-    HeadSpec,
-    MaterialSpec,
-    NozzleSpec,
-    OutletBCSpec,
-    OutletFraction,
-    OutputsSpec,
-    PolarAngleLaw,
-    PowderSpec,
-    RunSpec,
-    SizeDistributionSpec,
-    SpeedLaw,
-    SubstrateSpec,
-    load_outlet_bc,
-)
+from . import model
+from .model import *  # noqa: F403 - the sections and Case, listed once in model.__all__
+from .model import load_outlet_bc
 from .units import format_quantity, parse_quantity, ureg
 
-__all__ = [
-    "Case",
-    "RunSpec",
-    "GasSpec",
-    "HeadSpec",
-    "NozzleSpec",
-    "MaterialSpec",
-    "SizeDistributionSpec",
-    "SpeedLaw",
-    "PolarAngleLaw",
-    "AzimuthLaw",
-    "OutletFraction",
-    "OutletBCSpec",
-    "PowderSpec",
-    "SubstrateSpec",
-    "GridSpec",
-    "DomainSpec",
-    "DEMSpec",
-    "CFDSpec",
-    "CouplingSpec",
-    "OutputsSpec",
-    "load_outlet_bc",
-    "parse_quantity",
-    "format_quantity",
-    "ureg",
-]
+__all__ = [*model.__all__, "load_outlet_bc", "parse_quantity", "format_quantity", "ureg"]
