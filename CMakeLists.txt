@@ -49,3 +49,15 @@ foreach(layer dem cfd coupling)
     powderstream_add_module(_${layer} cpp/bindings/${layer}_module.cpp ${${layer}_sources})
   endif()
 endforeach()
+# The coupling's drag loop vectorises only if sqrt() need not set errno; the results are the same
+# bits (errno is the only difference, and nothing reads it). Its passes gain ~15 % from 512-bit
+# vectors where the CPU has them (GCC defaults to 256); lane-wise arithmetic, no vectorised
+# floating-point reductions, so the same bits at any width (benchmarks/coupling/results_exchange.md).
+if(TARGET _coupling)
+  target_compile_options(_coupling PRIVATE -fno-math-errno)
+  include(CheckCXXCompilerFlag)
+  check_cxx_compiler_flag(-mprefer-vector-width=512 POWDERSTREAM_HAS_PREFER_VW512)
+  if(POWDERSTREAM_NATIVE AND POWDERSTREAM_HAS_PREFER_VW512)
+    target_compile_options(_coupling PRIVATE -mprefer-vector-width=512)
+  endif()
+endif()

@@ -118,68 +118,179 @@ def read_foam_vectors(path: Path, n_cells: int) -> np.ndarray:
     return np.array([[float(x) for x in v.split()] for v in vals])
 
 
-def run_icofoam(n: int, work: Path) -> dict:
-    d = work / f"cavity{n}_nu{NU:g}"
-    foam_case(d, n)
-    env = dict(os.environ, WM_PROJECT_DIR="/usr/share/openfoam", OMP_NUM_THREADS="1")
-    subprocess.run(["blockMesh", "-case", str(d)], check=True, capture_output=True, env=env)
+FOAM_ENV = dict(os.environ, WM_PROJECT_DIR="/usr/share/openfoam", OMP_NUM_THREADS="1")
+
+
+def decompose(d: Path, ranks: int) -> None:
+    """z-slabs for ``mpirun -np ranks icoFoam -parallel`` (method simple)."""
+    (d / "system/decomposeParDict").write_text(HEADER.format(cls="dictionary", obj="decomposeParDict") + f"""
+numberOfSubdomains {ranks};
+method simple;
+simpleCoeffs {{ n (1 1 {ranks}); delta 0.001; }}
+""")
+    subprocess.run(["decomposePar", "-force", "-case", str(d)], check=True, capture_output=True, env=FOAM_ENV)
+
+
+def icofoam(d: Path, ranks: int = 1) -> tuple[str, float]:
+    """Run icoFoam on case ``d`` (``ranks`` > 1: decomposed, mpirun); (log, wall seconds)."""
+    cmd = ["icoFoam", "-case", str(d)]
+    if ranks > 1:
+        decompose(d, ranks)
+        cmd = ["mpirun", "--allow-run-as-root", "--oversubscribe", "-np", str(ranks)] + cmd + ["-parallel"]
     t0 = time.perf_counter()
-    out = subprocess.run(["icoFoam", "-case", str(d)], check=True, capture_output=True, text=True, env=env)
-    wall = time.perf_counter() - t0
-    times = [float(x) for x in re.findall(r"^ExecutionTime = ([0-9.eE+-]+) s", out.stdout, flags=re.M)]
-    # ExecutionTime is the process CPU time: steps 2..10 (start-up and first step excluded)
+    out = subprocess.run(cmd, check=True, capture_output=True, text=True, env=FOAM_ENV)
+    return out.stdout, time.perf_counter() - t0
+
+
+def foam_rates(log: str, cells: int, ranks: int = 1) -> dict:
+    """Per-step cost from the log, steps 2..N (start-up and first step excluded): one rank
+    from ExecutionTime (process CPU time, robust on a shared machine), several ranks from
+    ClockTime (wall; the CPU time of rank 0 alone would hide the others)."""
+    key = "ExecutionTime" if ranks == 1 else "ClockTime"
+    times = [float(x) for x in re.findall(rf"{key} = ([0-9.eE+-]+) s", log)]
     per_step = (times[-1] - times[0]) / (len(times) - 1)
-    p_iters = [int(x) for x in re.findall(r"Solving for p, .*No Iterations (\d+)", out.stdout)]
-    u = read_foam_vectors(d / f"{DT * STEPS:g}" / "U", n**3)
-    return {
-        "seconds_per_step": per_step,
-        "cell_steps_per_s": n**3 / per_step,
-        "wall_total_s": wall,
-        "p_iterations_mean": float(np.mean(p_iters)),
-        "U": u,
-    }
+    p_iters = [int(x) for x in re.findall(r"Solving for p, .*No Iterations (\d+)", log)]
+    return {"seconds_per_step": per_step, "cell_steps_per_s": cells / per_step,
+            "p_iterations_mean": float(np.mean(p_iters)), "clock": key}
 
 
-def run_ours(n: int) -> dict:
+def run_icofoam(n: int, work: Path, ranks: int = 1) -> dict:
+    d = work / f"cavity{n}_nu{NU:g}_np{ranks}"
+    foam_case(d, n)
+    subprocess.run(["blockMesh", "-case", str(d)], check=True, capture_output=True, env=FOAM_ENV)
+    log, wall = icofoam(d, ranks)
+    res = foam_rates(log, n**3, ranks)
+    res["wall_total_s"] = wall
+    if ranks == 1:
+        res["U"] = read_foam_vectors(d / f"{DT * STEPS:g}" / "U", n**3)
+    return res
+
+
+def timed_steps(s: FlowSolver, steps: int, dt: float | None, threads: int = 1) -> dict:
+    """Steps 2..N of a run (the first step is not timed, like icoFoam's). One thread: CPU time
+    of this process, like icoFoam's ExecutionTime (the machine is shared: wall time would count
+    the waits for a core); several threads: wall time (as icoFoam's ClockTime)."""
+    _common.set_threads(threads)
+    try:
+        s.step(dt)
+        s._flow.reset_profile()
+        t0 = time.process_time()
+        w0 = time.perf_counter()
+        its = []
+        for _ in range(steps - 1):
+            info = s.step(dt)
+            its += list(info.iterations)
+        cpu = (time.process_time() - t0) / (steps - 1)
+        wall = (time.perf_counter() - w0) / (steps - 1)
+    finally:
+        _common.set_threads(1)
+    per_step = cpu if threads == 1 else wall
+    prof = {k: (v / (steps - 1) if isinstance(v, float) else v) for k, v in s._flow.profile().items()}
+    prof["pressure_levels"] = [v / (steps - 1) for v in prof["pressure_levels"]]
+    return {"seconds_per_step": per_step, "cpu_seconds_per_step": cpu, "wall_seconds_per_step": wall,
+            "clock": "process CPU" if threads == 1 else "wall", "threads": threads,
+            "cell_steps_per_s": s.grid.cells / per_step, "p_iterations_mean": float(np.mean(its)),
+            "dt": float(info.dt), "bytes_per_cell": s.memory_bytes() / s.grid.cells,
+            "profile_s_per_step": prof}
+
+
+def cavity_solver(n: int) -> FlowSolver:
     g = Grid.uniform((0, 0, 0), (L, L, L), (n, n, n))
-    s = FlowSolver(g, NU, wall_velocity={"y+": (U_LID, 0.0, 0.0)}, max_timestep=DT, courant=1.0, convection="linear",
-                   pressure_tolerance=1e-6)
-    s.step(DT)  # first step (not timed, like icoFoam's first step)
-    # CPU time of this process, like icoFoam's ExecutionTime (the machine is shared: wall time
-    # would count the waits for a core); one thread, so CPU time = compute time.
-    t0 = time.process_time()
-    w0 = time.perf_counter()
-    its = []
-    for _ in range(STEPS - 1):
-        info = s.step(DT)
-        its += list(info.iterations)
-    per_step = (time.process_time() - t0) / (STEPS - 1)
-    wall_per_step = (time.perf_counter() - w0) / (STEPS - 1)
-    return {
-        "seconds_per_step": per_step,
-        "wall_seconds_per_step": wall_per_step,
-        "cell_steps_per_s": n**3 / per_step,
-        "p_iterations_mean": float(np.mean(its)),
-        "bytes_per_cell": s.memory_bytes() / g.cells,
-        "U": s.cell_velocity().reshape(-1, 3),
-    }
+    return FlowSolver(g, NU, wall_velocity={"y+": (U_LID, 0.0, 0.0)}, max_timestep=DT, courant=1.0,
+                      convection="linear", pressure_tolerance=1e-6)
 
 
-def run_nozzle() -> dict:
+def run_ours(n: int, threads: int = 1) -> dict:
+    s = cavity_solver(n)
+    res = timed_steps(s, STEPS, DT, threads)
+    if threads == 1:
+        res["U"] = s.cell_velocity().reshape(-1, 3)
+    return res
+
+
+NOZZLE_STEPS = 8
+
+
+def nozzle_foam_case(work: Path, dt: float) -> tuple[Path, dict]:
+    """The default case's gas flow as an icoFoam case: the repository's own translation
+    (powderstream.backends.yade_openfoam: blockMesh box of the same nodes as our grid, the
+    nozzle body cut out with subsetMesh, each outlet the body faces in its footprint with the
+    flux-exact fixed velocity, free sides totalPressure / pressureInletOutletVelocity), then
+    icoFoam's controlDict, fvSchemes (van Leer, as our default "limited") and fvSolution
+    (GAMG, tolerance 1e-6, relTol 0.05 / pFinal 0, 2 PISO correctors)."""
+    from powderstream.backends.yade_openfoam.foamcase import build_mesh
+    from powderstream.backends.yade_openfoam.translation import translate
     from powderstream.case import Case
 
+    d = work / "nozzle"
+    t = translate(Case.default(), d, end_time=NOZZLE_STEPS * dt)
+    spec = t.foam
+    report = build_mesh(spec, d, env=FOAM_ENV)
+    (d / "constant/couplingProperties").unlink(missing_ok=True)
+    (d / "system/controlDict").write_text(HEADER.format(cls="dictionary", obj="controlDict") + f"""
+application icoFoam; startFrom startTime; startTime 0; stopAt endTime; endTime {NOZZLE_STEPS * dt!r};
+deltaT {dt!r}; writeControl timeStep; writeInterval {NOZZLE_STEPS}; purgeWrite 0; writeFormat ascii;
+writePrecision 12; writeCompression off; timeFormat general; timePrecision 12; runTimeModifiable false;
+""")
+    (d / "system/fvSchemes").write_text(HEADER.format(cls="dictionary", obj="fvSchemes") + """
+ddtSchemes { default Euler; }
+gradSchemes { default Gauss linear; }
+divSchemes { default none; div(phi,U) Gauss vanLeerV; }
+laplacianSchemes { default Gauss linear orthogonal; }
+interpolationSchemes { default linear; }
+snGradSchemes { default orthogonal; }
+""")
+    (d / "system/fvSolution").write_text(HEADER.format(cls="dictionary", obj="fvSolution") + """
+solvers
+{
+    p { solver GAMG; smoother GaussSeidel; tolerance 1e-06; relTol 0.05; }
+    pFinal { $p; relTol 0; }
+    U { solver smoothSolver; smoother symGaussSeidel; tolerance 1e-05; relTol 0; }
+}
+PISO { nCorrectors 2; nNonOrthogonalCorrectors 0; pRefCell 0; pRefValue 0; }
+""")
+    nx, ny, nz = spec.n_cells
+    report["block_cells"] = nx * ny * nz
+    return d, report
+
+
+def run_nozzle(work: Path, threads: tuple[int, ...] = (1, 2)) -> dict:
+    """The default nozzle's gas flow from rest, NOZZLE_STEPS steps of the same fixed dt for
+    both, first step not timed. Rates
+    per cell of the block grid (ours: solid cells included in the grid; icoFoam's mesh holds
+    only the fluid cells, so the comparison per step is the same)."""
+    from powderstream.backends.yade_openfoam.translation import cfd_step, grid_nodes
+    from powderstream.case import Case
+    from powderstream.nozzle import Nozzle
+
     case = Case.default()
-    s = FlowSolver.from_case(case)
-    s.step()
-    t0 = time.process_time()
-    k = 5
-    its = []
-    for _ in range(k):
-        info = s.step()
-        its += list(info.iterations)
-    per_step = (time.process_time() - t0) / k
-    return {"cells": s.grid.cells, "seconds_per_step": per_step, "cell_steps_per_s": s.grid.cells / per_step,
-            "p_iterations_mean": float(np.mean(its)), "dt": info.dt, "bytes_per_cell": s.memory_bytes() / s.grid.cells}
+    x, y, z = grid_nodes(case)
+    speeds = [o.mean_speed for o in Nozzle.from_case(case).outlets]
+    dt_foam, _ = cfd_step(case, x, y, z, speeds, NOZZLE_STEPS * case.cfd.max_timestep)
+    # Half the translation's Courant step: within our limited scheme's bound (sum over the axes
+    # of |u| dt / h <= 0.5, which the inclined jets exceed at the translation's step).
+    dt = 0.5 * dt_foam
+    out: dict = {"dt": dt, "steps": NOZZLE_STEPS}
+    d, report = nozzle_foam_case(work, dt)
+    cells = report["block_cells"]
+    out["mesh"] = {k: v for k, v in report.items() if k != "outlet_velocity"}
+    for ranks in threads:
+        if ranks == 1:
+            log, wall = icofoam(d, 1)
+        else:
+            for p in d.glob("processor*"):
+                shutil.rmtree(p)
+            log, wall = icofoam(d, ranks)
+        out[f"icofoam_{ranks}"] = foam_rates(log, cells, ranks)
+        s = FlowSolver.from_case(case)
+        if s.grid.cells != cells:
+            raise RuntimeError(f"grid mismatch: ours {s.grid.cells} cells, OpenFOAM block {cells}")
+        out[f"ours_{ranks}"] = timed_steps(s, NOZZLE_STEPS, dt, ranks)
+        out[f"speedup_{ranks}"] = out[f"ours_{ranks}"]["cell_steps_per_s"] / out[f"icofoam_{ranks}"]["cell_steps_per_s"]
+        print(f"nozzle {ranks}: ours {out[f'ours_{ranks}']['cell_steps_per_s']:.3g}, icoFoam "
+              f"{out[f'icofoam_{ranks}']['cell_steps_per_s']:.3g} cell-steps/s", flush=True)
+    out["cells"] = cells
+    return out
 
 
 def stencil_roofline(work: Path) -> dict:
@@ -192,22 +303,80 @@ def stencil_roofline(work: Path) -> dict:
         out = subprocess.run([str(exe), str(n), str(it)], check=True, capture_output=True, text=True, env=env).stdout
         peer = float(re.search(r"([0-9.]+) Mcell-updates/s", out).group(1)) * 1e6
         ours = _cfd.stencil_rate(n, it)
-        res[str(n)] = {"roofline_cell_updates_per_s": peer, "ours_cell_updates_per_s": ours, "fraction": ours / peer}
+        # Minimum memory traffic per cell update (reads + writes, no write-allocate): stencil.c
+        # 24 B (u, f read, v written); our pressure operator 48 B (x, three face coefficients
+        # cx cy cz and the diagonal read, y written, all double). The fraction of the measured
+        # bandwidth is the rate times the bytes it must move, relative to stencil.c's.
+        res[str(n)] = {"roofline_cell_updates_per_s": peer, "ours_cell_updates_per_s": ours,
+                       "fraction": ours / peer, "bytes_per_cell_roofline": 24, "bytes_per_cell_ours": 48,
+                       "bandwidth_fraction": ours * 48 / (peer * 24)}
     return res
+
+
+PHASES = [("copy_state", "save u^n, p^n"), ("boundary", "free-boundary p, a_P / matrix rebuild"),
+          ("forces", "u^n/dt + f at faces"), ("momentum", "momentum H(u)/a_P (convection + viscous), 3 evaluations"),
+          ("rhs", "pressure right-hand side"), ("pressure", "pressure MG-PCG solves (below)"),
+          ("correct", "velocity corrections (incl. ghosts)"), ("ghosts", "  of which ghost layers"),
+          ("guard", "divergence / blow-up guard"), ("total", "step")]
+PRESSURE = [("pressure_vcycle", "V-cycles (single precision)"), ("pressure_smooth", "  smoothing passes (fused RB-GS, residual, prolongation)"),
+            ("pressure_restrict", "  restriction"), ("pressure_coarsest", "  coarsest level"),
+            ("pressure_cg_apply", "CG: direction update + q = A d + d.q (double)"),
+            ("pressure_cg_vector", "CG: residual update, reductions, conversions")]
+
+
+def profile_table(title: str, r: dict) -> list[str]:
+    p = r["profile_s_per_step"]
+    tot = p["total"]
+    lines = [f"**{title}** ({r['cell_steps_per_s']:.3g} cell-steps/s, {p['pressure_iterations'] / max(1, p['pressure_solves']):.1f} "
+             "CG iterations per corrector; CPU time of the calling thread per step)", "",
+             "| phase | ms/step | share |", "|---|---|---|"]
+    for k, label in PHASES + PRESSURE:
+        lines.append(f"| {label} | {1e3 * p[k]:.2f} | {100 * p[k] / tot:.0f} % |")
+    lv = " / ".join(f"{1e3 * v:.2f}" for v in p["pressure_levels"])
+    lines += ["", f"V-cycle time from each level down (ms/step, fine to coarse): {lv}", ""]
+    return lines
 
 
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--sizes", type=int, nargs="+", default=[64, 100])
     ap.add_argument("--no-nozzle", action="store_true")
+    ap.add_argument("--no-parallel", action="store_true", help="skip the 2-thread / 2-rank runs")
+    ap.add_argument("--parallel-only", action="store_true",
+                    help="rerun only the 2-thread / 2-rank runs into the existing results/icofoam.json")
     ap.add_argument("--nu", type=float, nargs="+", default=[0.01, 1e-4],
                     help="kinematic viscosities [m^2/s] to run (0.01 = the peers' Re 10 case)")
     args = ap.parse_args()
     global NU
     _common.set_threads(1)
     work = Path(tempfile.mkdtemp(prefix="ps-bench-cfd-"))
+    out = ROOT / "benchmarks/cfd/results"
+    if args.parallel_only:
+        result = json.loads((out / "icofoam.json").read_text())
+        result["command_parallel"] = ("PYTHONPATH=src .venv/bin/python benchmarks/cfd/bench_icofoam.py "
+                                      + " ".join(sys.argv[1:]))
+        try:
+            NU = args.nu[-1]
+            n = max(args.sizes)
+            load = os.getloadavg()[0]
+            foam = run_icofoam(n, work, ranks=2)
+            ours = run_ours(n, threads=2)
+            key = f"{n}^3, nu={NU:g} (Re {U_LID * L / NU:g})"
+            result["cavity_2"] = {key: {"icofoam": foam, "ours": ours, "load_1min": load,
+                                        "speedup": ours["cell_steps_per_s"] / foam["cell_steps_per_s"]}}
+            if not args.no_nozzle:
+                result["machine_load_1min_nozzle_2"] = os.getloadavg()[0]
+                z = run_nozzle(work, (2,))
+                for k in ("icofoam_2", "ours_2", "speedup_2"):
+                    result["nozzle_default"][k] = z[k]
+        finally:
+            shutil.rmtree(work, ignore_errors=True)
+        result["machine_load_1min_end_parallel"] = os.getloadavg()[0]
+        (out / "icofoam.json").write_text(json.dumps(result, indent=2))
+        write_md(result, out)
+        return
     result = {"command": "PYTHONPATH=src .venv/bin/python benchmarks/cfd/bench_icofoam.py " + " ".join(sys.argv[1:]),
-              "machine_load_1min": os.getloadavg()[0], "cavity": {}}
+              "machine_load_1min": os.getloadavg()[0], "cavity": {}, "cavity_2": {}}
     try:
         for nu in args.nu:
             NU = nu
@@ -221,34 +390,102 @@ def main() -> None:
                     "icofoam": foam, "ours": ours, "speedup": ours["cell_steps_per_s"] / foam["cell_steps_per_s"],
                     "max_velocity_difference_over_lid": float(diff),
                 }
-                print(key, json.dumps(result["cavity"][key]), flush=True)
+                print(key, json.dumps({k: v for k, v in result["cavity"][key].items() if k != "ours"}), flush=True)
+        if not args.no_parallel:
+            NU = args.nu[-1]
+            n = max(args.sizes)
+            load = os.getloadavg()[0]
+            foam = run_icofoam(n, work, ranks=2)
+            ours = run_ours(n, threads=2)
+            key = f"{n}^3, nu={NU:g} (Re {U_LID * L / NU:g})"
+            result["cavity_2"][key] = {"icofoam": foam, "ours": ours, "load_1min": load,
+                                       "speedup": ours["cell_steps_per_s"] / foam["cell_steps_per_s"]}
+            print("2 threads/ranks", key, result["cavity_2"][key]["speedup"], flush=True)
         result["stencil"] = stencil_roofline(work)
         print(json.dumps(result["stencil"]), flush=True)
         if not args.no_nozzle:
-            result["nozzle_default"] = run_nozzle()
-            print(json.dumps(result["nozzle_default"]), flush=True)
+            result["machine_load_1min_nozzle"] = os.getloadavg()[0]
+            result["nozzle_default"] = run_nozzle(work, (1,) if args.no_parallel else (1, 2))
     finally:
         shutil.rmtree(work, ignore_errors=True)
-    out = ROOT / "benchmarks/cfd/results"
+    result["machine_load_1min_end"] = os.getloadavg()[0]
     out.mkdir(parents=True, exist_ok=True)
     (out / "icofoam.json").write_text(json.dumps(result, indent=2))
-    lines = ["# Gas solver vs OpenFOAM v1912 icoFoam (one core each, same run, CPU time per step)", "",
-             f"Command: `{result['command']}`; 1-min load average at start {result['machine_load_1min']:.1f} "
-             "(shared 2-core machine: absolute numbers are noisy, the ratio is measured in the same sitting).", "",
+    write_md(result, out)
+
+
+def write_md(result: dict, out: Path) -> None:
+    lines = ["# Gas solver vs OpenFOAM v1912 icoFoam (same run, same problem, grid, dt, tolerance)", "",
+             f"Command: `{result['command']}`; 1-min load average {result['machine_load_1min']:.1f} at the start, "
+             f"{result['machine_load_1min_end']:.1f} at the end (shared 2-core machine: absolute numbers are noisy, "
+             "each ratio is measured in the same sitting). One core each: process CPU time per step "
+             "(icoFoam's ExecutionTime), steps 2..N.", "",
              "| cavity | nu dt sum 4/h^2 | icoFoam cell-steps/s | ours cell-steps/s | speed-up | p iterations (foam / ours) | max abs(u - u_foam) / U |",
              "|---|---|---|---|---|---|---|"]
     for n, r in result["cavity"].items():
         lines.append(f"| {n} | {r['viscous_number']:.3g} | {r['icofoam']['cell_steps_per_s']:.3g} | {r['ours']['cell_steps_per_s']:.3g} | "
                      f"{r['speedup']:.1f}x | {r['icofoam']['p_iterations_mean']:.1f} / {r['ours']['p_iterations_mean']:.1f} | "
                      f"{r['max_velocity_difference_over_lid']:.2e} |")
-    lines += ["", "| stencil n | roofline (stencil.c) cell-updates/s | ours (pressure operator) | fraction |", "|---|---|---|---|"]
-    for n, r in result["stencil"].items():
-        lines.append(f"| {n}^3 | {r['roofline_cell_updates_per_s']:.3g} | {r['ours_cell_updates_per_s']:.3g} | {r['fraction']:.2f} |")
     if "nozzle_default" in result:
         z = result["nozzle_default"]
-        lines += ["", f"Default nozzle gas flow: {z['cells']} cells, {z['cell_steps_per_s']:.3g} cell-steps/s "
-                  f"(dt {z['dt']:.3g} s, {z['p_iterations_mean']:.1f} CG iterations per corrector, "
-                  f"{z['bytes_per_cell']:.0f} bytes per cell)."]
+        lines += ["", f"Default nozzle gas flow (`Case.default()`, {z['cells']} cells of the block grid, icoFoam on the "
+                  f"repository's translation with the body cut out: {z['mesh'].get('cells', '?')} fluid cells), "
+                  f"from rest, {z['steps']} steps of dt = {z['dt']:.4g} s, van Leer convection in both, GAMG "
+                  "tolerance 1e-6 (relTol 0.05, final 0) vs our MG-PCG 1e-6 in every corrector:", "",
+                  "| threads / ranks | icoFoam cell-steps/s | ours cell-steps/s | speed-up | p iterations (foam / ours) | clock |",
+                  "|---|---|---|---|---|---|"]
+        for ranks in (1, 2):
+            if f"ours_{ranks}" not in z:
+                continue
+            f, o = z[f"icofoam_{ranks}"], z[f"ours_{ranks}"]
+            lines.append(f"| {ranks} | {f['cell_steps_per_s']:.3g} | {o['cell_steps_per_s']:.3g} | {z[f'speedup_{ranks}']:.1f}x | "
+                         f"{f['p_iterations_mean']:.1f} / {o['p_iterations_mean']:.1f} | {o['clock']} |")
+        lines.append(f"\n1-min load average before the nozzle runs: {result['machine_load_1min_nozzle']:.1f}"
+                     + (f", before the 2-thread rerun: {result['machine_load_1min_nozzle_2']:.1f}"
+                        if "machine_load_1min_nozzle_2" in result else "") + ".")
+    for key, r in result["cavity_2"].items():
+        lines += ["", f"Two threads (ours, OMP_NUM_THREADS=2) vs two ranks (`mpirun -np 2 icoFoam -parallel`), cavity {key}, "
+                  f"wall time per step (1-min load {r['load_1min']:.1f}): icoFoam {r['icofoam']['cell_steps_per_s']:.3g}, "
+                  f"ours {r['ours']['cell_steps_per_s']:.3g} cell-steps/s, {r['speedup']:.1f}x."]
+    lines += ["", "| stencil n | roofline (stencil.c) cell-updates/s | ours (pressure operator) | cell-update ratio | fraction of the measured bandwidth (48 B vs 24 B per cell) |",
+              "|---|---|---|---|---|"]
+    for n, r in result["stencil"].items():
+        lines.append(f"| {n}^3 | {r['roofline_cell_updates_per_s']:.3g} | {r['ours_cell_updates_per_s']:.3g} | {r['fraction']:.2f} | {r['bandwidth_fraction']:.2f} |")
+    lines += ["", "## Where the time goes (one thread)", ""]
+    if "nozzle_default" in result:
+        lines += profile_table("Default nozzle gas flow", result["nozzle_default"]["ours_1"])
+    nu_min = min(r["nu"] for r in result["cavity"].values())
+    for n, r in result["cavity"].items():
+        if r["nu"] == nu_min:
+            lines += profile_table(f"Cavity {n}", r["ours"])
+    if "nozzle_default" in result:
+        p = result["nozzle_default"]["ours_1"]["profile_s_per_step"]
+        t = p["total"]
+        it = p["pressure_iterations"] / max(1, p["pressure_solves"])
+        lines += ["## What limits the rest", "",
+                  f"- The pressure solve is {100 * p['pressure'] / t:.0f} % of a nozzle step ({it:.1f} CG iterations per "
+                  "corrector, each to a relative residual of 1e-6 in both correctors; icoFoam solves its first corrector "
+                  "only to relTol 0.05). Per iteration it moves about 200 B per cell: about 130 B in the double CG passes "
+                  "(direction update fused with q = A d: d, x, the four operator arrays, q; the residual update with "
+                  "the single-precision V-cycle input; the reductions r.z, q.z) and about 70 B in the V-cycle (two "
+                  "fused single-precision passes over level 0, the restriction, the coarser levels), whose red-black "
+                  "half-sweeps also compute the cells of the other colour (blended, so that they vectorise). Fewer "
+                  "bytes or fewer iterations are the levers left: more smoothing sweeps per V-cycle (tried: 3 and 4 cut "
+                  "the iterations from 12 to 10 and 9 per step, not the time), a single-precision operator in CG "
+                  "(not done: the outer CG stays double), icoFoam's loose first corrector (not done: it changes the "
+                  "result beyond the solver tolerance).",
+                  f"- The momentum evaluations (3 per step: predictor and 2 correctors) are {100 * p['momentum'] / t:.0f} %: "
+                  "vectorised (4 doubles per instruction), the van Leer limiter's 6 divisions per face dominate.",
+                  f"- Velocity corrections with ghost layers {100 * p['correct'] / t:.0f} %, face forces "
+                  f"{100 * p['forces'] / t:.0f} %, state copies and the blow-up guard "
+                  f"{100 * (p['copy_state'] + p['guard']) / t:.0f} %: scalar loops, each one pass over memory.",
+                  "- Two threads share one memory bus and, on this machine, the cores with the other engineers' jobs: "
+                  "the multigrid wavefront is fused only on one thread (a barrier per plane would cost a time slice "
+                  "whenever the partner thread is descheduled); on two threads its stages run one after the other.",
+                  ""]
+    if "command_parallel" in result:
+        lines += [f"2-thread / 2-rank figures rerun with `{result['command_parallel']}` (1-min load at its end "
+                  f"{result['machine_load_1min_end_parallel']:.1f})."]
     (out / "icofoam.md").write_text("\n".join(lines) + "\n")
 
 

@@ -39,6 +39,7 @@ def case_for(spacing: float, mass_flow_g_min: float, end_time: float, steady_ste
     d["powder"]["mass_flow"] = mass_flow_g_min / 6e4
     d["cfd"]["steady_max_steps"] = steady_steps
     d["cfd"]["steady_tolerance"] = 1e-12  # run exactly steady_steps
+    d["cfd"]["steady_start_coarsening"] = 1.0  # ... on the case grid (no grid sequencing)
     d["run"].update(end_time=end_time, threads=threads)
     d["outputs"].update(checkpoint_interval=1.0, figures=False, snapshot_interval=1.0, field_interval=1.0)
     return Case.model_validate(d)

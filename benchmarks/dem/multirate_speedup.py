@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import tempfile
 import time
 from pathlib import Path
@@ -28,13 +29,34 @@ from powderstream._core import _common as core_common
 from powderstream.case import Case
 from powderstream.outputs.planes import PlaneCrossings
 from powderstream.simulation import run_case
+from powderstream.simulation import run as run_module
+
+# CPU time of the DEM engine alone, besides its wall time (run_case's timer): on the shared
+# 2-core machine the wall time of a short run depends on the momentary load, the process CPU
+# time much less. Measurement only: the engine itself is called unchanged.
+_CPU = {"dem": 0.0}
+_engine_run = run_module.DEMEngine.run
+
+
+def _timed_run(self, sim, t0, t1):
+    c = time.process_time()
+    try:
+        _engine_run(self, sim, t0, t1)
+    finally:
+        _CPU["dem"] += time.process_time() - c
+
+
+run_module.DEMEngine.run = _timed_run
 
 
 def one(case, out: Path, multirate: bool, window: float) -> dict:
     case.dem.multirate = multirate
+    _CPU["dem"] = 0.0
     t = time.perf_counter()
     s = run_case(case, out, end_time=window, force=True)
     s["total_wall_s"] = time.perf_counter() - t
+    s["dem_cpu_s"] = _CPU["dem"]
+    s["load_average_after"] = os.getloadavg()
     return s
 
 
@@ -78,7 +100,50 @@ def compare(a: Path, b: Path, h: float) -> dict:
         out.update(crossing_time_rel_median=float(np.median(rel_t)), crossing_time_rel_p99=float(np.quantile(rel_t, 0.99)),
                    crossing_velocity_rel_median=float(np.median(rel_v)), crossing_velocity_rel_p99=float(np.quantile(rel_v, 0.99)),
                    crossing_velocity_rel_max=float(rel_v.max()))
+    # Beyond the chaos horizon the two runs are two realisations of the same stream: their
+    # statistics must agree. Per recording plane, the radial crossing position r = hypot(x, y)
+    # (what the focus metrics are made of) by a two-sample Kolmogorov-Smirnov test, and the
+    # particle-particle event count within 3 sigma of Poisson noise (sqrt of the count). The
+    # runs share the injection and the first ms exactly, so these tests are conservative.
+    from scipy.stats import ks_2samp
+
+    planes = []
+    for k in sorted(set(pa.plane.tolist()) & set(pb.plane.tolist())):
+        sa_, sb_ = pa.plane == k, pb.plane == k
+        ra_, rb_ = np.hypot(pa.x[sa_], pa.y[sa_]), np.hypot(pb.x[sb_], pb.y[sb_])
+        ks = ks_2samp(ra_, rb_)
+        planes.append({"plane": int(k), "crossings": [int(ra_.size), int(rb_.size)],
+                       "mean_r_m": [float(ra_.mean()), float(rb_.mean())],
+                       "ks_statistic": float(ks.statistic), "ks_pvalue": float(ks.pvalue)})
+    n_a, n_b = len(ka), len(kb)
+    out["statistics"] = {
+        "planes": planes,
+        "pp_count_difference_sigma": abs(n_a - n_b) / max(np.sqrt(0.5 * (n_a + n_b)), 1.0),
+        "min_ks_pvalue": min((q["ks_pvalue"] for q in planes), default=1.0),
+    }
+    out["statistics_agree"] = bool(out["statistics"]["pp_count_difference_sigma"] < 3.0
+                                   and out["statistics"]["min_ks_pvalue"] > 0.01)
+    out["identical_prefix_events"] = first
     return out
+
+
+NOTES = """Notes. Speed-up = DEM engine time of the global small-step run / the multi-rate run, same code,
+same case, same machine, one thread; the CPU column is the engine's process CPU time (the wall time of
+the short multi-rate run depends more on the momentary load of the shared machine). Equality: the
+event lists are identical up to the chaos horizon ("identical until"; round-off differences of the
+free flights grow by ~20x per collision in a chain, test_multirate.py), after which the same
+collisions occur a few contact steps apart or, in the dense case, between other partners; beyond
+it the two runs are two realisations of one stream and their statistics must agree (KS test of
+the radial crossing positions per plane, p > 0.01; pp event counts within 3 sigma).
+What limits the speed-up: the free updates are ~2e3 times fewer than the global run's, so the
+multi-rate time is the per-interval work - the look-ahead over all particles (sort and sweep,
+wall tests, the group fixed point), the member small steps of the groups in contact, insertion and
+removal - about 0.1 us per particle in flight per interval at 20 g/min. A longer flight step cuts the number of
+intervals, but the groups' deviation bounds (energy based) then grow until they percolate through
+the dense crossing of the jets, which the adaptive interval length stops; 5 us is the best
+compromise for both operating points (at 50 g/min the contact small steps of ~2900 collisions also
+count). dem.flight_step stays 1 us by default (the coupled modes make their gas step a whole number
+of flight steps); these runs set 5 us with --flight-step."""
 
 
 def main() -> None:
@@ -117,6 +182,11 @@ def main() -> None:
                 "flight_step_s": sm["dem"]["flight_step"]["value"],
                 "dem_wall_s_multirate": dem_m, "dem_wall_s_global": dem_g,
                 "speedup_dem": dem_g / dem_m,
+                "dem_cpu_s_multirate": sm["dem_cpu_s"], "dem_cpu_s_global": sg["dem_cpu_s"],
+                "speedup_dem_cpu": sg["dem_cpu_s"] / sm["dem_cpu_s"],
+                "load_average_after": {"multirate": sm["load_average_after"], "global": sg["load_average_after"]},
+                "status": [sm["status"], sg["status"]],
+                "dem_stats_multirate": {k: v for k, v in sm["dem"].items() if isinstance(v, int)},
                 "injector_wall_s": sm["run"]["timers"]["InjectionEngine"]["value"],
                 "speedup_run_incl_injector": sg["run"]["wall_time"]["value"] / sm["run"]["wall_time"]["value"],
                 "small_updates_multirate": sm["dem"]["small_updates"],
@@ -127,17 +197,22 @@ def main() -> None:
                 "mass_balance_exact": sm["mass_balance"]["exact"] and sg["mass_balance"]["exact"],
             }
             print(name, json.dumps(res[name], indent=1), flush=True)
-    lines = ["| operating point | window | in flight | DEM s multi-rate | DEM s global | speed-up | pp events (mr/global) | identical until | pairs only in one run | max shift [steps] | crossing v rel median / p99 |",
-             "|---|---|---|---|---|---|---|---|---|---|---|"]
+    lines = ["| operating point | window | flight step | in flight | DEM wall s multi-rate / global | speed-up (wall) | DEM CPU s multi-rate / global | speed-up (CPU) | pp events (mr/global) | identical until | pairs only in one run | max shift [steps] | crossing v rel median / p99 | statistics agree (KS min p, pp count diff) |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for name, r in res.items():
         e = r["equality"]
         lines.append(
-            f"| {name} | {r['window_s'] * 1e3:g} ms | {r['in_flight_at_end']} | {r['dem_wall_s_multirate']:.3g} | "
-            f"{r['dem_wall_s_global']:.3g} | {r['speedup_dem']:.0f}x | {e['pp_events'][0]}/{e['pp_events'][1]} | "
+            f"| {name} | {r['window_s'] * 1e3:g} ms | {r['flight_step_s'] * 1e6:.3g} us | {r['in_flight_at_end']} | "
+            f"{r['dem_wall_s_multirate']:.3g} / {r['dem_wall_s_global']:.3g} | {r['speedup_dem']:.0f}x | "
+            f"{r['dem_cpu_s_multirate']:.3g} / {r['dem_cpu_s_global']:.3g} | {r['speedup_dem_cpu']:.0f}x | "
+            f"{e['pp_events'][0]}/{e['pp_events'][1]} | "
             f"{e['pp_identical_until_s'] * 1e3:.3g} ms ({e['pp_identical_prefix']} events) | {e['pp_pairs_only_one_run']} | "
             f"{e['pp_time_shift_steps_max']:.0f} | "
-            f"{e.get('crossing_velocity_rel_median', float('nan')):.1e} / {e.get('crossing_velocity_rel_p99', float('nan')):.1e} |")
-    lines += ["", "Targets (issue 3): >= 200x at the default mass flow, >= 50x at 50 g/min with 2 L/min."]
+            f"{e.get('crossing_velocity_rel_median', float('nan')):.1e} / {e.get('crossing_velocity_rel_p99', float('nan')):.1e} | "
+            f"{'yes' if e['statistics_agree'] else 'NO'} ({e['statistics']['min_ks_pvalue']:.2g}, "
+            f"{e['statistics']['pp_count_difference_sigma']:.1f} sigma) |")
+    lines += ["", "Targets (issue 3): >= 200x at the default mass flow, >= 50x at 50 g/min with 2 L/min.", "",
+              NOTES]
     tag = "" if args.flight_step is None else f"_flight{args.flight_step * 1e6:g}us"
     write("multirate_speedup" + tag, {"results": res}, "\n".join(lines))
 

@@ -99,6 +99,39 @@ NB_MODULE(_cfd, m) {
              f.prm = p;
            })
       .def("bytes", &Flow::bytes, "memory of the solver state [bytes]")
+      .def(
+          "profile",
+          [](const Flow& f) {
+            // Accumulated wall times [s] of the phases of step() since the last reset_profile()
+            // (correct includes ghosts; pressure includes the pressure_* parts).
+            const FlowTimes& t = f.times;
+            const PoissonTimes& q = f.poisson.times;
+            nb::dict d;
+            d["steps"] = t.steps;
+            d["copy_state"] = t.copy_state;
+            d["boundary"] = t.boundary;
+            d["forces"] = t.forces;
+            d["momentum"] = t.momentum;
+            d["rhs"] = t.rhs;
+            d["pressure"] = t.pressure;
+            d["correct"] = t.correct;
+            d["ghosts"] = t.ghosts;
+            d["guard"] = t.guard;
+            d["total"] = t.total;
+            d["pressure_solves"] = q.solves;
+            d["pressure_iterations"] = q.iterations;
+            d["pressure_vcycles"] = q.vcycles;
+            d["pressure_cg_apply"] = q.cg_apply;
+            d["pressure_cg_vector"] = q.cg_vector;
+            d["pressure_vcycle"] = q.vcycle;
+            d["pressure_smooth"] = q.smooth;
+            d["pressure_restrict"] = q.restrict_;
+            d["pressure_coarsest"] = q.coarsest;
+            d["pressure_levels"] = q.level;
+            return d;
+          },
+          "Accumulated wall time [s] of the phases of step() (profiling).")
+      .def("reset_profile", [](Flow& f) { f.reset_times(); }, "Zero the profiling timers.")
       .def("pressure_levels", [](const Flow& f) { return f.poisson.levels(); })
       .def("pressure_singular", [](const Flow& f) { return f.poisson.singular(); })
       .def(

@@ -149,16 +149,17 @@ NB_MODULE(_coupling, m) {
                throw nb::value_error(e.what());
              }
              nb::gil_scoped_release rel;
-             cp::exchange(s.mesh, U, V, W, n, pos.data(), vel.data(), diam.data(), rho_f, mu, dl,
-                          cp::ExchangeOut{force.data(), re.data(), uf ? uf->data() : nullptr,
-                                          grad ? grad->data() : nullptr});
+             return cp::exchange(s.mesh, U, V, W, n, pos.data(), vel.data(), diam.data(), rho_f, mu,
+                                 dl, cp::ExchangeOut{force.data(), re.data(), uf ? uf->data() : nullptr,
+                                                     grad ? grad->data() : nullptr});
            },
            nb::arg("u"), nb::arg("v"), nb::arg("w"), nb::arg("positions"), nb::arg("velocities"),
            nb::arg("diameters"), nb::arg("rho_f"), nb::arg("mu"), nb::arg("drag"), nb::arg("force"),
            nb::arg("re"), nb::arg("fluid_velocity").none(), nb::arg("gradient").none(),
            "Interpolate the staggered velocity at the particle centres and evaluate the drag,\n"
            "writing into the given arrays: force (N,3) [N], re (N,), fluid_velocity (N,3) [m/s]\n"
-           "or None, gradient (N,3,3) [1/s] or None; gradient[p, a, b] = d u_a / d x_b.")
+           "or None, gradient (N,3,3) [1/s] or None; gradient[p, a, b] = d u_a / d x_b. Returns the\n"
+           "number of particles whose force is not finite (NaN or inf).")
       .def("deposit",
            [](PyMesh& s, const Pts& pos, const Pts& force, BodyForce bf, double rho_f,
               const std::string& mode, std::optional<Vec1> scale) {

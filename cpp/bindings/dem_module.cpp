@@ -204,6 +204,9 @@ NB_MODULE(_dem, m) {
              s.import_state(st);
            },
            nb::arg("f64"), nb::arg("i64"), nb::arg("i32"))
+      .def("time_free_flight", &System::time_free_flight, nb::arg("repeats"),
+           "benchmark hook: wall time [s] of `repeats` free-flight updates of all particles over "
+           "one flight step; the state is restored afterwards")
       .def("kinetic_energy", &System::kinetic_energy)
       .def("contact_energy", &System::contact_energy)
       .def_prop_ro("active_contacts", &System::active_contacts)
@@ -223,6 +226,10 @@ NB_MODULE(_dem, m) {
              d["contacts_pp"] = t.contacts_pp;
              d["contacts_pw"] = t.contacts_pw;
              d["insertion_wall_fixes"] = t.insertion_wall_fixes;
+             d["insertion_particle_fixes"] = t.insertion_particle_fixes;
+             d["insertion_cuts"] = t.insertion_cuts;
+             d["group_members"] = t.group_members;
+             d["shortened"] = t.shortened;
              return d;
            })
       // events: returned as dicts of arrays and (optionally) cleared

@@ -24,12 +24,13 @@ constexpr std::uint8_t kNotSolved = kFixed | kFreeBC | kDup;
 // interpolant where the profile is smooth (psi(1) = 1, second order), first-order upwind at an
 // extremum (r <= 0), and always between U and D (|increment| <= |b|, clipped for theta > 1/2 on
 // graded grids), so a face value never creates a new extremum.
+// Written with selects instead of branches (the same arithmetic) so that the momentum sweep
+// vectorises; where ab <= 0 the unselected quotient may be 0/0, which is never used.
 inline double van_leer(double U, double D, double UU, double theta) {
   const double a = U - UU, b = D - U;
-  if (!(a * b > 0.0)) return U;
   double inc = theta * 2.0 * a * b / (a + b);
-  if (std::fabs(inc) > std::fabs(b)) inc = b;
-  return U + inc;
+  inc = std::fabs(inc) > std::fabs(b) ? b : inc;
+  return a * b > 0.0 ? U + inc : U;
 }
 
 // Deterministic max over a per-thread static split of the (j,k) rows.
@@ -354,138 +355,214 @@ void Flow::face_forces(double dt) {
   }
 }
 
-// U~ = (u^n/dt + f + nu (off-diagonal viscous part) - div(u u)) / a_P on the solved faces;
-// fixed faces keep their value.
-void Flow::hop(double dt) {
-  (void)dt;
-  const double nu = prm.nu;
-  const bool lim = prm.convection == kLimited;
-  const bool par = parallel();
-  for (int c = 0; c < 3; ++c) {
-    const int t[2] = {(c + 1) % 3, (c + 2) % 3};
-    const long sc = stride(c);
-    const long st[2] = {stride(t[0]), stride(t[1])};
-    const double* U = vel[c].data();
-    const double* V[2] = {vel[t[0]].data(), vel[t[1]].data()};
-    const double* B = base[c].data();
-    double* O = til[c].data();
-    const double* IA = iap[c].data();
-    const std::uint8_t* fl = flag[c].data();
-    const double* ihc = ih[c].data() + 1;
-    const double* idc = id[c].data() + 1;
-    const double* twc = tw[c].data() + 1;
-    const double* iht[2] = {ih[t[0]].data() + 1, ih[t[1]].data() + 1};
-    const double* idt[2] = {id[t[0]].data() + 1, id[t[1]].data() + 1};
-    const double* twt[2] = {tw[t[0]].data() + 1, tw[t[1]].data() + 1};
-    const int mx = g.nx + (c == 0), my = g.ny + (c == 1), mz = g.nz + (c == 2);
-    const int nc = n(c);
-    const bool perc = sides[2 * c] == static_cast<int>(Side::periodic);
-    const int ntt[2] = {n(t[0]), n(t[1])};
-    const bool pert[2] = {sides[2 * t[0]] == static_cast<int>(Side::periodic),
-                          sides[2 * t[1]] == static_cast<int>(Side::periodic)};
-#pragma omp parallel for collapse(2) schedule(static) if (par)
+namespace {
+// Everything the momentum sweep of one component reads (see Flow::hop).
+struct HopArgs {
+  const double *U, *V0, *V1, *B, *IA;
+  double* O;
+  const double *ihc, *idc, *twc;
+  const double *iht0, *iht1, *idt0, *idt1, *twt0, *twt1;
+  long sc, s0, s1;
+  double nu;
+};
+
+// Tangential part of the face kernel along axis t (stride s, mirror bits mhi/mlo): adds the
+// convective flux difference to conv and the viscous off-diagonal part to off. jt: the index
+// along t; f: the face's flags; fN/fS: the flags of the faces behind N and S where the second
+// neighbour lies inside the grid (else 0); oNN/oSS: offsets of the second upwind neighbours.
+template <bool LIM>
+inline __attribute__((always_inline)) void hop_tangential(
+    const double* __restrict U, const double* __restrict Vt, long P, long sc, long s, long f,
+    long fN, long fS, long mhi, long mlo, long oNN, long oSS, double uP, double tc, double tN,
+    double tS, double ih_t, double idN, double idS, double& conv, double& off) {
+  const bool hi = (f & mhi) != 0, lo = (f & mlo) != 0;
+  const double uN0 = U[P + s], uS0 = U[P - s];
+  const double uN = hi ? 2.0 * uN0 - uP : uN0;
+  const double uS = lo ? 2.0 * uS0 - uP : uS0;
+  const double oN = hi ? 2.0 * uN0 : uN0;
+  const double oS = lo ? 2.0 * uS0 : uS0;
+  const double vN = (1.0 - tc) * Vt[P - sc + s] + tc * Vt[P + s];
+  const double vS = (1.0 - tc) * Vt[P - sc] + tc * Vt[P];
+  double uNf = (1.0 - tN) * uP + tN * uN;
+  double uSf = (1.0 - tS) * uS + tS * uP;
+  if (LIM) {
+    const bool pN = vN >= 0.0, pS = vS >= 0.0;
+    double uNN = pN ? uN : U[P + oNN];
+    uNN = (!pN && (fN & mhi)) ? 2.0 * uNN - uN : uNN;
+    double uSS = pS ? U[P + oSS] : uS;
+    uSS = (pS && (fS & mlo)) ? 2.0 * uSS - uS : uSS;
+    const double lN = van_leer(pN ? uP : uN, pN ? uN : uP, pN ? uS : uNN, pN ? tN : 1.0 - tN);
+    const double lS = van_leer(pS ? uS : uP, pS ? uP : uS, pS ? uSS : uN, pS ? tS : 1.0 - tS);
+    uNf = hi ? uNf : lN;
+    uSf = lo ? uSf : lS;
+  }
+  conv += (vN * uNf - vS * uSf) * ih_t;
+  off += (oN * idN + oS * idS) * ih_t;
+}
+
+// The face kernel of component C at x-index i of the row (j, k) starting at P0; the second
+// upwind offsets oEE/oWW (along C) and oNN0/oSS0, oNN1/oSS1 (along the tangential axes
+// T0 = (C+1)%3, T1 = (C+2)%3) are those of this x-index.
+template <int C, bool LIM>
+inline __attribute__((always_inline)) double hop_face(
+    const HopArgs& A, const long* __restrict F0, const long* __restrict FN0,
+    const long* __restrict FS0, const long* __restrict FN1, const long* __restrict FS1, long P0,
+    int i, int j, int k, long oEE, long oWW, long oNN0, long oSS0, long oNN1, long oSS1) {
+  constexpr int T0 = (C + 1) % 3, T1 = (C + 2) % 3;
+  const double* __restrict U = A.U;
+  const long P = P0 + i;
+  const long f = F0[i];
+  const int ic = C == 0 ? i : (C == 1 ? j : k);
+  const int j0 = T0 == 0 ? i : (T0 == 1 ? j : k);
+  const int j1 = T1 == 0 ? i : (T1 == 1 ? j : k);
+  const long sc = A.sc;
+  const double uP = U[P], uE = U[P + sc], uW = U[P - sc];
+  const double idc = A.idc[ic];
+  double conv;
+  if (!LIM) {
+    conv = 0.25 * ((uP + uE) * (uP + uE) - (uW + uP) * (uW + uP)) * idc;
+  } else {
+    const double FE = 0.5 * (uP + uE), FW = 0.5 * (uW + uP);
+    const double uEE = FE < 0.0 ? U[P + oEE] : uE;
+    const double uWW = FW >= 0.0 ? U[P + oWW] : uW;
+    const bool e = FE >= 0.0, w = FW >= 0.0;
+    const double pE = van_leer(e ? uP : uE, e ? uE : uP, e ? uW : uEE, 0.5);
+    const double pW = van_leer(w ? uW : uP, w ? uP : uW, w ? uWW : uE, 0.5);
+    conv = (FE * pE - FW * pW) * idc;
+  }
+  double off = (uE * A.ihc[ic] + uW * A.ihc[ic - 1]) * idc;
+  const double tc = A.twc[ic];
+  hop_tangential<LIM>(U, A.V0, P, sc, A.s0, f, FN0[i], FS0[i], kMirT0Hi, kMirT0Lo, oNN0, oSS0, uP,
+                      tc, A.twt0[j0 + 1], A.twt0[j0], A.iht0[j0], A.idt0[j0 + 1], A.idt0[j0], conv,
+                      off);
+  hop_tangential<LIM>(U, A.V1, P, sc, A.s1, f, FN1[i], FS1[i], kMirT1Hi, kMirT1Lo, oNN1, oSS1, uP,
+                      tc, A.twt1[j1 + 1], A.twt1[j1], A.iht1[j1], A.idt1[j1 + 1], A.idt1[j1], conv,
+                      off);
+  const double res = (A.B[P] + A.nu * off - conv) * A.IA[P];
+  return (f & static_cast<long>(kNotSolved)) ? U[P] : res;
+}
+}  // namespace
+
+// The sweep of component C over all its faces (see Flow::hop).
+template <int C, bool LIM>
+void Flow::hop_component() {
+  constexpr int T0 = (C + 1) % 3, T1 = (C + 2) % 3;
+  HopArgs A;
+  A.U = vel[C].data();
+  A.V0 = vel[T0].data();
+  A.V1 = vel[T1].data();
+  A.B = base[C].data();
+  A.IA = iap[C].data();
+  A.O = til[C].data();
+  A.ihc = ih[C].data() + 1;
+  A.idc = id[C].data() + 1;
+  A.twc = tw[C].data() + 1;
+  A.iht0 = ih[T0].data() + 1;
+  A.iht1 = ih[T1].data() + 1;
+  A.idt0 = id[T0].data() + 1;
+  A.idt1 = id[T1].data() + 1;
+  A.twt0 = tw[T0].data() + 1;
+  A.twt1 = tw[T1].data() + 1;
+  A.sc = stride(C);
+  A.s0 = stride(T0);
+  A.s1 = stride(T1);
+  A.nu = prm.nu;
+  const std::uint8_t* fl = flag[C].data();
+  const int mx = g.nx + (C == 0), my = g.ny + (C == 1), mz = g.nz + (C == 2);
+  const int nc = n(C), n0 = n(T0), n1 = n(T1);
+  const bool perc = sides[2 * C] == static_cast<int>(Side::periodic);
+  const bool per0 = sides[2 * T0] == static_cast<int>(Side::periodic);
+  const bool per1 = sides[2 * T1] == static_cast<int>(Side::periodic);
+  const long sc = A.sc, s0 = A.s0, s1 = A.s1;
+  const double* __restrict U = A.U;
+  double* __restrict O = A.O;
+  // Offset of the second neighbour two cells on along an axis of n cells at index m (stride
+  // s, direction +-1), or of the first one where there is none (then the value is the upwind
+  // one itself, see van_leer()); periodic axes wrap.
+  auto second = [](int m, int n, long s, bool per, int dir) -> long {
+    if (dir > 0) return (m + 2 <= n) ? 2 * s : (per ? 2 * s - static_cast<long>(n) * s : s);
+    return (m - 2 >= -1) ? -2 * s : (per ? -2 * s + static_cast<long>(n) * s : -s);
+  };
+#pragma omp parallel if (parallel())
+  {
+    // Row buffers: the face flags of the row and of the faces behind its N/S neighbours, 64-bit
+    // (same width as the doubles, so that the selects vectorise).
+    std::vector<long> buf(5 * static_cast<std::size_t>(mx + 2), 0);
+    long* __restrict F0 = buf.data();
+    long* __restrict FN0 = F0 + (mx + 2);
+    long* __restrict FS0 = FN0 + (mx + 2);
+    long* __restrict FN1 = FS0 + (mx + 2);
+    long* __restrict FS1 = FN1 + (mx + 2);
+#pragma omp for collapse(2) schedule(static)
     for (int k = 0; k < mz; ++k)
       for (int j = 0; j < my; ++j) {
         const long P0 = g.index(0, j, k);
         const int jk[3] = {0, j, k};
+        if (C != 0 && jk[C] == nc) {
+          // The boundary face n of the axis (fixed, free or periodic duplicate): never solved.
+          for (int i = 0; i < mx; ++i) O[P0 + i] = U[P0 + i];
+          continue;
+        }
         for (int i = 0; i < mx; ++i) {
-          const long P = P0 + i;
-          const std::uint8_t f = fl[P];
-          if (f & kNotSolved) {
-            O[P] = U[P];
+          const int a0 = T0 == 0 ? i : jk[T0], a1 = T1 == 0 ? i : jk[T1];
+          F0[i] = fl[P0 + i];
+          FN0[i] = (a0 + 2 <= n0) ? fl[P0 + i + s0] : 0;
+          FS0[i] = (a0 - 2 >= -1) ? fl[P0 + i - s0] : 0;
+          FN1[i] = (a1 + 2 <= n1) ? fl[P0 + i + s1] : 0;
+          FS1[i] = (a1 - 2 >= -1) ? fl[P0 + i - s1] : 0;
+        }
+        auto at = [&](int i) {
+          const int ic = C == 0 ? i : jk[C];
+          const int a0 = T0 == 0 ? i : jk[T0], a1 = T1 == 0 ? i : jk[T1];
+          return std::array<long, 6>{second(ic, nc, sc, perc, 1), second(ic, nc, sc, perc, -1),
+                                     second(a0, n0, s0, per0, 1), second(a0, n0, s0, per0, -1),
+                                     second(a1, n1, s1, per1, 1), second(a1, n1, s1, per1, -1)};
+        };
+        // Interior x-range 1 <= i <= nx - 2, where the offsets do not depend on i: vectorised.
+        const int i_lo = 1, i_hi = std::min(mx, g.nx - 1);
+        if (i_lo < i_hi) {
+          const std::array<long, 6> o = at(i_lo);
+          const long e0 = o[0], e1 = o[1], e2 = o[2], e3 = o[3], e4 = o[4], e5 = o[5];
+#pragma omp simd
+          for (int i = i_lo; i < i_hi; ++i)
+            O[P0 + i] = hop_face<C, LIM>(A, F0, FN0, FS0, FN1, FS1, P0, i, j, k, e0, e1, e2, e3, e4, e5);
+        }
+        for (int i = 0; i < mx; ++i) {
+          if (i_lo < i_hi && i >= i_lo && i < i_hi) continue;
+          if (F0[i] & kNotSolved) {
+            O[P0 + i] = U[P0 + i];
             continue;
           }
-          const int ic = c == 0 ? i : jk[c];
-          const double uP = U[P], uE = U[P + sc], uW = U[P - sc];
-          // Along the component's own axis: control volume between the two cell centres, whose
-          // faces (the cell centres ic - 1, ic) are midway between the velocity faces.
-          double conv;
-          if (!lim) {
-            conv = 0.25 * ((uP + uE) * (uP + uE) - (uW + uP) * (uW + uP)) * idc[ic];
-          } else {
-            const double FE = 0.5 * (uP + uE), FW = 0.5 * (uW + uP);  // advecting [m/s]
-            // Second upwind neighbours (faces ic + 2, ic - 2): periodic wrap, or none beyond
-            // the padded range (then the face is first-order upwind, see van_leer()).
-            double uEE = uE, uWW = uW;
-            if (FE < 0.0) {
-              if (ic + 2 <= nc) uEE = U[P + 2 * sc];
-              else if (perc) uEE = U[P + 2 * sc - static_cast<long>(nc) * sc];
-            }
-            if (FW >= 0.0) {
-              if (ic - 2 >= -1) uWW = U[P - 2 * sc];
-              else if (perc) uWW = U[P - 2 * sc + static_cast<long>(nc) * sc];
-            }
-            const double pE = FE >= 0.0 ? van_leer(uP, uE, uW, 0.5) : van_leer(uE, uP, uEE, 0.5);
-            const double pW = FW >= 0.0 ? van_leer(uW, uP, uWW, 0.5) : van_leer(uP, uW, uE, 0.5);
-            conv = (FE * pE - FW * pW) * idc[ic];
-          }
-          // Off-diagonal part of the viscous term (its diagonal is in a_P).
-          double off = (uE * ihc[ic] + uW * ihc[ic - 1]) * idc[ic];
-          const double tc = twc[ic];
-          for (int q = 0; q < 2; ++q) {
-            const int ta = t[q];
-            const int jt = ta == 0 ? i : jk[ta];
-            const long s = st[q];
-            double uN = U[P + s], uS = U[P - s];
-            // Mirror at a solid face (no-slip with the stored wall velocity u_w): the ghost
-            // 2 u_w - u_P contributes 2 u_w off the diagonal and its -u_P to a_P.
-            double oN = uN, oS = uS;
-            if (f) {
-              if (f & (q == 0 ? kMirT0Hi : kMirT1Hi)) {
-                uN = 2.0 * uN - uP;
-                oN = 2.0 * U[P + s];
-              }
-              if (f & (q == 0 ? kMirT0Lo : kMirT1Lo)) {
-                uS = 2.0 * uS - uP;
-                oS = 2.0 * U[P - s];
-              }
-            }
-            const double* Vt = V[q];
-            const double vN = (1.0 - tc) * Vt[P - sc + s] + tc * Vt[P + s];
-            const double vS = (1.0 - tc) * Vt[P - sc] + tc * Vt[P];
-            const double tN = twt[q][jt + 1], tS = twt[q][jt];
-            double uNf = (1.0 - tN) * uP + tN * uN;
-            double uSf = (1.0 - tS) * uS + tS * uP;
-            if (lim) {
-              // Limited values at the faces N, S of the control volume; a face on the solid
-              // (mirror) keeps the linear value, which is the wall velocity there.
-              const std::uint8_t mHi = q == 0 ? kMirT0Hi : kMirT1Hi, mLo = q == 0 ? kMirT0Lo : kMirT1Lo;
-              const int ntq = ntt[q];
-              if (!(f & mHi)) {
-                if (vN >= 0.0) {
-                  uNf = van_leer(uP, uN, uS, tN);
-                } else {
-                  double uNN = uN;  // second upwind neighbour (cell jt + 2)
-                  if (jt + 2 <= ntq) {
-                    uNN = U[P + 2 * s];
-                    if (fl[P + s] & mHi) uNN = 2.0 * uNN - uN;  // mirror behind N
-                  } else if (pert[q]) {
-                    uNN = U[P + 2 * s - static_cast<long>(ntq) * s];
-                  }
-                  uNf = van_leer(uN, uP, uNN, 1.0 - tN);
-                }
-              }
-              if (!(f & mLo)) {
-                if (vS >= 0.0) {
-                  double uSS = uS;  // second upwind neighbour (cell jt - 2)
-                  if (jt - 2 >= -1) {
-                    uSS = U[P - 2 * s];
-                    if (fl[P - s] & mLo) uSS = 2.0 * uSS - uS;
-                  } else if (pert[q]) {
-                    uSS = U[P - 2 * s + static_cast<long>(ntq) * s];
-                  }
-                  uSf = van_leer(uS, uP, uSS, tS);
-                } else {
-                  uSf = van_leer(uP, uS, uN, 1.0 - tS);
-                }
-              }
-            }
-            conv += (vN * uNf - vS * uSf) * iht[q][jt];
-            off += (oN * idt[q][jt + 1] + oS * idt[q][jt]) * iht[q][jt];
-          }
-          O[P] = (B[P] + nu * off - conv) * IA[P];
+          const std::array<long, 6> o = at(i);
+          O[P0 + i] = hop_face<C, LIM>(A, F0, FN0, FS0, FN1, FS1, P0, i, j, k, o[0], o[1], o[2], o[3], o[4], o[5]);
         }
       }
+  }
+}
+
+// U~ = (u^n/dt + f + nu (off-diagonal viscous part) - div(u u)) / a_P on the solved faces;
+// fixed faces keep their value. The inner loop over x is written without branches (flags and
+// upwind choices as selects, the face flags widened to 64-bit per row) so that it vectorises;
+// the x-ends of a row, where the second upwind neighbours may fall outside the grid, run the
+// same kernel with their own offsets.
+void Flow::hop(double dt) {
+  (void)dt;
+  const bool lim = prm.convection == kLimited;
+  if (lim) {
+    hop_component<0, true>();
+    hop_component<1, true>();
+    hop_component<2, true>();
+  } else {
+    hop_component<0, false>();
+    hop_component<1, false>();
+    hop_component<2, false>();
+  }
+  for (int c = 0; c < 3; ++c) {
+    const long sc = stride(c);
+    const double* U = vel[c].data();
+    double* O = til[c].data();
+    const std::uint8_t* fl = flag[c].data();
+    const int nc = n(c);
     const int b1 = (c + 1) % 3, b2 = (c + 2) % 3;
     // Periodic duplicate faces (face n = face 0): the divergence of the last cell uses them.
     if (sides[2 * c] == static_cast<int>(Side::periodic)) {
@@ -673,7 +750,9 @@ void Flow::correct(const std::vector<double>& ph_in) {
         }
       }
   }
+  const double tg = cpu_now();
   fill_ghosts(vel);  // periodic duplicates and ghost layers
+  times.ghosts += cpu_now() - tg;
 }
 
 // The stable step, but the previous one is kept while it lies within 80-100 % of it: the
@@ -733,15 +812,22 @@ StepInfo Flow::step(double dt_in) {
   using clk = std::chrono::steady_clock;
   auto secs = [](clk::time_point a) { return std::chrono::duration<double>(clk::now() - a).count(); };
   const auto t_start = clk::now();
+  const double c_start = cpu_now();
   const double dt = dt_in > 0.0 ? dt_in : next_dt();
   if (!(dt > 0.0) || !std::isfinite(dt)) throw DivergenceError("time step is not finite");
   info.dt = dt;
+  double tp = cpu_now();
   for (int c = 0; c < 3; ++c) old[c] = vel[c];
   p_old = p;
+  times.copy_state += cpu_now() - tp;
+  tp = cpu_now();
   free_bc_pressure();
   phib_ = pb;
   set_current_dt(dt);
+  times.boundary += cpu_now() - tp;
+  tp = cpu_now();
   face_forces(dt);
+  times.forces += cpu_now() - tp;
   auto restore = [&]() {
     for (int c = 0; c < 3; ++c) vel[c] = old[c];
     p = p_old;
@@ -749,18 +835,28 @@ StepInfo Flow::step(double dt_in) {
   // Predictor: U~(u^n) with the old pressure gradient.
   phi = p;
   auto t0 = clk::now();
+  double tm = cpu_now();
   hop(dt);
+  times.momentum += cpu_now() - tm;
   info.t_momentum += secs(t0);
   t0 = clk::now();
+  tm = cpu_now();
   correct(phi);
+  times.correct += cpu_now() - tm;
   info.t_correct += secs(t0);
   for (int corr = 0; corr < prm.correctors; ++corr) {
     t0 = clk::now();
+    double tm2 = cpu_now();
     hop(dt);
+    times.momentum += cpu_now() - tm2;
     info.t_momentum += secs(t0);
     t0 = clk::now();
+    double tc = cpu_now();
     const double scale = assemble_rhs(dt);
+    times.rhs += cpu_now() - tc;
+    tc = cpu_now();
     SolveStats st = poisson.solve(phi, rhs, prm.p_tol, prm.p_max_iter, scale);
+    times.pressure += cpu_now() - tc;
     info.t_pressure += secs(t0);
     info.iterations.push_back(st.iterations);
     info.residuals.push_back(st.final_residual);
@@ -773,10 +869,13 @@ StepInfo Flow::step(double dt_in) {
       throw PressureError(os.str());
     }
     t0 = clk::now();
+    tm2 = cpu_now();
     correct(phi);
+    times.correct += cpu_now() - tm2;
     info.t_correct += secs(t0);
   }
   // Divergence / blow-up guard: keep the last good state.
+  tp = cpu_now();
   double vmax = 0.0, dmax = 0.0;
   bool finite = true;
   for (int c = 0; c < 3; ++c) {
@@ -805,8 +904,11 @@ StepInfo Flow::step(double dt_in) {
     throw DivergenceError(os.str());
   }
   p = phi;
+  times.guard += cpu_now() - tp;
   info.change = vmax > 0.0 ? dmax / vmax : 0.0;
   info.t_total = secs(t_start);
+  times.total += cpu_now() - c_start;
+  ++times.steps;
   time += dt;
   ++steps;
   return info;

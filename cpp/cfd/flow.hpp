@@ -101,6 +101,21 @@ struct StepInfo {
   double t_momentum = 0.0, t_pressure = 0.0, t_correct = 0.0, t_total = 0.0;
 };
 
+// Accumulated CPU time (calling thread) of the phases of step() [s] (profiling; reset_times()).
+struct FlowTimes {
+  double copy_state = 0.0;   // u^n, p^n saved for the restore on failure
+  double boundary = 0.0;     // free-boundary total pressure, a_P / matrix rebuild when dt changes
+  double forces = 0.0;       // u^n/dt + f at the faces
+  double momentum = 0.0;     // H(u)/a_P (convection + viscous off-diagonal), all evaluations
+  double rhs = 0.0;          // pressure right-hand side -V div U~
+  double pressure = 0.0;     // MG-PCG solves
+  double correct = 0.0;      // u = U~ - grad p / a_P
+  double ghosts = 0.0;       // ghost layers / periodic copies after each correction
+  double guard = 0.0;        // divergence / blow-up check
+  double total = 0.0;
+  long steps = 0;
+};
+
 class Flow {
  public:
   // side kinds in order x-, x+, y-, y+, z-, z+ (Side), wall velocities [m/s] per side;
@@ -133,6 +148,11 @@ class Flow {
   double time = 0.0;
   long steps = 0;
   std::size_t bytes() const;
+  FlowTimes times;
+  void reset_times() {
+    times = FlowTimes();
+    poisson.reset_times();
+  }
   double* iap_view(int c) { return iap[c].data(); }  // 1/a_P [s] (diagnostics)
 
  private:
@@ -147,6 +167,8 @@ class Flow {
   void fill_ghosts(std::vector<double>* v);
   void face_forces(double dt);
   void hop(double dt);
+  template <int C, bool LIM>
+  void hop_component();
   void free_bc_pressure();
   double assemble_rhs(double dt);  // returns the residual-normalisation floor
   void correct(const std::vector<double>& ph);

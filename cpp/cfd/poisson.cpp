@@ -5,8 +5,10 @@
 #include <omp.h>
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <stdexcept>
+#include <type_traits>
 
 namespace powderstream::cfd {
 
@@ -58,7 +60,6 @@ void Poisson::setup(int nx, int ny, int nz, const bool periodic[3], std::vector<
       extra.size() != f.size || solid.size() != f.size)
     throw std::invalid_argument("Poisson::setup: array sizes do not match the grid");
   f.diag.assign(f.size, 0.0);
-  f.inv_diag.assign(f.size, 0.0);
   fluid_.assign(f.size, 0);
   nfluid_ = 0;
   bool any_dirichlet = false;
@@ -76,12 +77,8 @@ void Poisson::setup(int nx, int ny, int nz, const bool periodic[3], std::vector<
           ++nfluid_;
         }
         f.diag[P] = d;
-        f.inv_diag[P] = 1.0 / d;
       }
   singular_ = !any_dirichlet;
-  f.x.assign(f.size, 0.0);
-  f.b.assign(f.size, 0.0);
-  f.r.assign(f.size, 0.0);
   std::vector<double> ext = extra;
   lv_.push_back(std::move(f));
 
@@ -164,7 +161,6 @@ void Poisson::setup(int nx, int ny, int nz, const bool periodic[3], std::vector<
       }
     // An axis of one cell has no coupling along it.
     C.diag.assign(C.size, 1.0);
-    C.inv_diag.assign(C.size, 1.0);
     for (int K = 0; K < C.nz; ++K)
       for (int J = 0; J < C.ny; ++J)
         for (int I = 0; I < C.nx; ++I) {
@@ -172,7 +168,6 @@ void Poisson::setup(int nx, int ny, int nz, const bool periodic[3], std::vector<
           const double d = C.cx[P] + C.cx[P + 1] + C.cy[P] + C.cy[P + C.sy] + C.cz[P] +
                            C.cz[P + C.sz] + cext[P];
           C.diag[P] = d > 0.0 ? d : 1.0;
-          C.inv_diag[P] = 1.0 / C.diag[P];
         }
     // Interpolation tables of the fine level F from C (see Level::pidx).
     {
@@ -207,9 +202,6 @@ void Poisson::setup(int nx, int ny, int nz, const bool periodic[3], std::vector<
         }
       }
     }
-    C.x.assign(C.size, 0.0);
-    C.b.assign(C.size, 0.0);
-    C.r.assign(C.size, 0.0);
     ext = std::move(cext);
     lv_.push_back(std::move(C));
   }
@@ -217,22 +209,74 @@ void Poisson::setup(int nx, int ny, int nz, const bool periodic[3], std::vector<
   const Level& Lc = lv_.back();
   const int nmax = std::max({Lc.nx, Lc.ny, Lc.nz});
   coarse_sweeps_ = std::clamp(nmax * nmax, 4, 64);
+  // Compressed restriction rows, single-precision copies and work arrays of every level.
+  for (std::size_t l = 0; l < lv_.size(); ++l) {
+    Level& L = lv_[l];
+    if (l + 1 < lv_.size()) {
+      const Level& C = lv_[l + 1];
+      const int cn[3] = {C.nx, C.ny, C.nz};
+      for (int d = 0; d < 3; ++d) {
+        L.rptr[d].assign(1, 0);
+        L.ridx[d].clear();
+        L.rw[d].clear();
+        for (int I = 0; I < cn[d]; ++I) {
+          for (const auto& [i, w] : L.rinv[d][I]) {
+            L.ridx[d].push_back(i);
+            L.rw[d].push_back(static_cast<float>(w));
+          }
+          L.rptr[d].push_back(static_cast<int>(L.ridx[d].size()));
+        }
+      }
+      L.tmp1.assign(static_cast<std::size_t>(L.nz) * L.ny * C.nx, 0.0f);
+      L.tmp2.assign(static_cast<std::size_t>(L.nz) * C.ny * C.nx, 0.0f);
+    }
+    L.fcx.assign(L.cx.begin(), L.cx.end());
+    L.fcy.assign(L.cy.begin(), L.cy.end());
+    L.fcz.assign(L.cz.begin(), L.cz.end());
+    L.fdiag.assign(L.size, 1.0f);
+    L.finv.assign(L.size, 1.0f);
+    for (std::size_t P = 0; P < L.size; ++P) {
+      L.fdiag[P] = static_cast<float>(L.diag[P]);
+      L.finv[P] = static_cast<float>(1.0 / L.diag[P]);
+    }
+    L.x.assign(L.size, 0.0f);
+    L.b.assign(L.size, 0.0f);
+    L.r.assign(L.size, 0.0f);
+    if (l > 0) {  // the double coefficients of coarse levels were needed only for the setup
+      std::vector<double>().swap(L.cx);
+      std::vector<double>().swap(L.cy);
+      std::vector<double>().swap(L.cz);
+      std::vector<double>().swap(L.diag);
+    }
+  }
+  fmask_.assign(fluid_.begin(), fluid_.end());
+  cg_r_.assign(lv_[0].size, 0.0);
   cg_d_.assign(lv_[0].size, 0.0);
   cg_q_.assign(lv_[0].size, 0.0);
+  // A rebuild (new dt) keeps the accumulated profile; only the per-level slots follow the levels.
+  times.level.resize(lv_.size(), 0.0);
+}
+
+void Poisson::reset_times() {
+  times = PoissonTimes();
+  times.level.assign(lv_.size(), 0.0);
 }
 
 std::size_t Poisson::bytes() const {
   std::size_t s = 0;
   for (const auto& L : lv_)
-    s += sizeof(double) * (L.cx.size() + L.cy.size() + L.cz.size() + L.diag.size() +
-                           L.inv_diag.size() + L.x.size() + L.b.size() + L.r.size());
-  s += sizeof(double) * (cg_d_.size() + cg_q_.size()) + fluid_.size();
+    s += sizeof(double) * (L.cx.size() + L.cy.size() + L.cz.size() + L.diag.size()) +
+         sizeof(float) * (L.fcx.size() + L.fcy.size() + L.fcz.size() + L.fdiag.size() +
+                          L.finv.size() + L.x.size() + L.b.size() + L.r.size() + L.tmp1.size() +
+                          L.tmp2.size());
+  s += sizeof(double) * (cg_r_.size() + cg_d_.size() + cg_q_.size()) + fluid_.size() +
+       sizeof(float) * fmask_.size();
   return s;
 }
 
-void Poisson::fill_periodic(int l, std::vector<double>& x) {
-  const Level& L = lv_[l];
-  double* a = x.data();
+namespace {
+template <class T>
+void fill_periodic_impl(const Level& L, T* a) {
   if (L.per[0]) {
 #pragma omp parallel for schedule(static) if (big(L))
     for (int k = -1; k <= L.nz; ++k)
@@ -259,12 +303,109 @@ void Poisson::fill_periodic(int l, std::vector<double>& x) {
   }
 }
 
+inline double now() { return cpu_now(); }
+
+// One red-black Gauss-Seidel half-sweep of the row starting at padded index P0: the cells with
+// (i + par) even are updated. Computed over whole chunks of the row into a buffer, then
+// selected, so that both loops vectorise (an updated cell reads only cells of the other
+// colour, which this half-sweep does not change: the result equals the cell-by-cell sweep).
+inline void gs_row(float* __restrict x, const float* __restrict b, const float* __restrict cx,
+                   const float* __restrict cy, const float* __restrict cz,
+                   const float* __restrict id, long P0, int nx, long sy, long sz, int par) {
+  constexpr int kChunk = 512;
+  float v[kChunk];
+  for (int i0 = 0; i0 < nx; i0 += kChunk) {
+    const int m = std::min(kChunk, nx - i0);
+    const long Q = P0 + i0;
+    const float* __restrict xr = x;
+#pragma omp simd
+    for (int i = 0; i < m; ++i) {
+      const long P = Q + i;
+      v[i] = (b[P] + cx[P] * xr[P - 1] + cx[P + 1] * xr[P + 1] + cy[P] * xr[P - sy] +
+              cy[P + sy] * xr[P + sy] + cz[P] * xr[P - sz] + cz[P + sz] * xr[P + sz]) *
+             id[P];
+    }
+    const int p = (i0 + par) & 1;
+#pragma omp simd
+    for (int i = 0; i < m; ++i) x[Q + i] = ((i + p) & 1) ? x[Q + i] : v[i];
+  }
+}
+
+// r = b - A x over one row (single precision, the V-cycle's residual).
+inline void residual_row(const float* __restrict x, const float* __restrict b,
+                         const float* __restrict cx, const float* __restrict cy,
+                         const float* __restrict cz, const float* __restrict dg,
+                         float* __restrict r, long P0, int nx, long sy, long sz) {
+#pragma omp simd
+  for (int i = 0; i < nx; ++i) {
+    const long P = P0 + i;
+    r[P] = b[P] - (dg[P] * x[P] - (cx[P] * x[P - 1] + cx[P + 1] * x[P + 1] + cy[P] * x[P - sy] +
+                                   cy[P + sy] * x[P + sy] + cz[P] * x[P - sz] +
+                                   cz[P + sz] * x[P + sz]));
+  }
+}
+
+// A pass over the z-planes of a level applying the stages 0..n-1 as a wavefront: at step t
+// stage s works on plane t - s (rows split statically among the threads, the same split on
+// every plane, one barrier per step). Stage s on plane k needs stage s-1 finished on planes
+// k-1..k+1 (done at earlier steps, or this step on k+1 by the same thread, rows coupled along
+// z being the same rows) and stage s+1 not yet started on them (it reaches plane k+1 only at
+// a later step); the neighbours in y within the plane were finished at the previous step.
+// So the result is exactly that of the stages run one after the other over the whole level.
+// A periodic axis (ghost copies between stages): the stages run one after the other.
+// Fused only on one thread: with several threads the wavefront needs a barrier per plane, which
+// on a shared, oversubscribed machine costs a scheduler time slice whenever the partner thread
+// is descheduled; the stages then run one after the other (one barrier per stage, the same
+// arithmetic, hence the same bits).
+inline bool fuse_planes(const Level& L) {
+  return !(L.per[0] || L.per[1] || L.per[2]) && (!big(L) || omp_get_max_threads() == 1);
+}
+
+template <class Stage>
+void wavefront(Level& L, int nstages, bool stage_fill, Stage&& stage,
+               void (*fill)(const Level&, float*)) {
+  if (!fuse_planes(L)) {
+    for (int s = 0; s < nstages; ++s) {
+#pragma omp parallel if (big(L))
+      {
+        const int t = omp_get_thread_num(), tn = omp_get_num_threads();
+        const int j0 = L.ny * t / tn, j1 = L.ny * (t + 1) / tn;
+        for (int k = 0; k < L.nz; ++k) stage(s, k, j0, j1);
+      }
+      if (stage_fill) fill(L, L.x.data());
+    }
+    return;
+  }
+  const int steps = L.nz + nstages - 1;
+#pragma omp parallel if (big(L))
+  {
+    const int t = omp_get_thread_num(), tn = omp_get_num_threads();
+    const int j0 = L.ny * t / tn, j1 = L.ny * (t + 1) / tn;
+    for (int st = 0; st < steps; ++st) {
+      for (int s = 0; s < nstages; ++s) {
+        const int k = st - s;
+        if (k >= 0 && k < L.nz) stage(s, k, j0, j1);
+      }
+#pragma omp barrier
+    }
+  }
+}
+
+void fill_f(const Level& L, float* a) { fill_periodic_impl(L, a); }
+
+}  // namespace
+
+void Poisson::fill_periodic(int l, std::vector<double>& x) { fill_periodic_impl(lv_[l], x.data()); }
+void Poisson::fill_periodic_f(int l, std::vector<float>& x) { fill_periodic_impl(lv_[l], x.data()); }
+
 void Poisson::apply(int l, std::vector<double>& xv, std::vector<double>& yv) {
   fill_periodic(l, xv);
   const Level& L = lv_[l];
-  const double* x = xv.data();
-  double* y = yv.data();
-  const double *cx = L.cx.data(), *cy = L.cy.data(), *cz = L.cz.data(), *dg = L.diag.data();
+  if (L.cx.empty()) throw std::logic_error("Poisson::apply: only the fine level keeps the double operator");
+  const double* __restrict x = xv.data();
+  double* __restrict y = yv.data();
+  const double *__restrict cx = L.cx.data(), *__restrict cy = L.cy.data(),
+               *__restrict cz = L.cz.data(), *__restrict dg = L.diag.data();
   const long sy = L.sy, sz = L.sz;
   const int nx = L.nx;
 #pragma omp parallel for collapse(2) schedule(static) if (big(L))
@@ -280,116 +421,156 @@ void Poisson::apply(int l, std::vector<double>& xv, std::vector<double>& yv) {
     }
 }
 
-void Poisson::smooth(int l, int colour) {
+// Restriction b_C = P^T r_L, axis by axis (x, then y, then z): each coarse index sums its fine
+// indices with the weights of the linear prolongation.
+void Poisson::restrict_to(int l) {
   Level& L = lv_[l];
-  double* x = L.x.data();
-  const double* b = L.b.data();
-  const double *cx = L.cx.data(), *cy = L.cy.data(), *cz = L.cz.data(), *id = L.inv_diag.data();
+  Level& C = lv_[l + 1];
+  const float* r = L.r.data();
+  float* t1 = L.tmp1.data();
+  float* t2 = L.tmp2.data();
+  const int *px = L.rptr[0].data(), *ix = L.ridx[0].data();
+  const int *py = L.rptr[1].data(), *iy = L.ridx[1].data();
+  const int *pz = L.rptr[2].data(), *iz = L.ridx[2].data();
+  const float *wx = L.rw[0].data(), *wy = L.rw[1].data(), *wz = L.rw[2].data();
+  const int Cx = C.nx, Cy = C.ny;
+#pragma omp parallel if (big(L))
+  {
+#pragma omp for collapse(2) schedule(static)
+    for (int k = 0; k < L.nz; ++k)
+      for (int j = 0; j < L.ny; ++j) {
+        const float* rr = r + L.index(0, j, k);
+        float* o = t1 + (static_cast<long>(k) * L.ny + j) * Cx;
+        for (int I = 0; I < Cx; ++I) {
+          float s = 0.0f;
+          for (int q = px[I]; q < px[I + 1]; ++q) s += wx[q] * rr[ix[q]];
+          o[I] = s;
+        }
+      }
+#pragma omp for collapse(2) schedule(static)
+    for (int k = 0; k < L.nz; ++k)
+      for (int J = 0; J < Cy; ++J) {
+        float* o = t2 + (static_cast<long>(k) * Cy + J) * Cx;
+        for (int I = 0; I < Cx; ++I) o[I] = 0.0f;
+        for (int q = py[J]; q < py[J + 1]; ++q) {
+          const float w = wy[q];
+          const float* a = t1 + (static_cast<long>(k) * L.ny + iy[q]) * Cx;
+#pragma omp simd
+          for (int I = 0; I < Cx; ++I) o[I] += w * a[I];
+        }
+      }
+#pragma omp for collapse(2) schedule(static)
+    for (int K = 0; K < C.nz; ++K)
+      for (int J = 0; J < Cy; ++J) {
+        float* o = C.b.data() + C.index(0, J, K);
+        for (int I = 0; I < Cx; ++I) o[I] = 0.0f;
+        for (int q = pz[K]; q < pz[K + 1]; ++q) {
+          const float w = wz[q];
+          const float* a = t2 + (static_cast<long>(iz[q]) * Cy + J) * Cx;
+#pragma omp simd
+          for (int I = 0; I < Cx; ++I) o[I] += w * a[I];
+        }
+      }
+  }
+}
+
+// V-cycle on level l: x_l = M_l b_l (single precision), x_l starts from zero.
+void Poisson::vcycle(int l) {
+  const double t_in = now();
+  Level& L = lv_[l];
+  const int last = static_cast<int>(lv_.size()) - 1;
+  float* x = L.x.data();
+  const float* b = L.b.data();
+  const float *cx = L.fcx.data(), *cy = L.fcy.data(), *cz = L.fcz.data(), *id = L.finv.data(),
+              *dg = L.fdiag.data();
+  float* r = L.r.data();
   const long sy = L.sy, sz = L.sz;
   const int nx = L.nx;
-#pragma omp parallel for collapse(2) schedule(static) if (big(L))
-  for (int k = 0; k < L.nz; ++k)
-    for (int j = 0; j < L.ny; ++j) {
-      const long P0 = L.index(0, j, k);
-      const int i0 = (j + k + colour) & 1;
-      for (int i = i0; i < nx; i += 2) {
-        const long P = P0 + i;
-        x[P] = (b[P] + cx[P] * x[P - 1] + cx[P + 1] * x[P + 1] + cy[P] * x[P - sy] +
-                cy[P + sy] * x[P + sy] + cz[P] * x[P - sz] + cz[P + sz] * x[P + sz]) *
-               id[P];
-      }
-    }
-  fill_periodic(l, L.x);
-}
-
-void Poisson::residual(int l) {
-  Level& L = lv_[l];
-  apply(l, L.x, L.r);
-  double* r = L.r.data();
-  const double* b = L.b.data();
-#pragma omp parallel for collapse(2) schedule(static) if (big(L))
-  for (int k = 0; k < L.nz; ++k)
-    for (int j = 0; j < L.ny; ++j) {
-      const long P0 = L.index(0, j, k);
-      for (int i = 0; i < L.nx; ++i) r[P0 + i] = b[P0 + i] - r[P0 + i];
-    }
-}
-
-void Poisson::vcycle(int l) {
-  Level& L = lv_[l];
-  std::fill(L.x.begin(), L.x.end(), 0.0);
-  const int last = static_cast<int>(lv_.size()) - 1;
+  auto half = [&](int colour, int k, int j0, int j1) {
+    for (int j = j0; j < j1; ++j)
+      gs_row(x, b, cx, cy, cz, id, L.index(0, j, k), nx, sy, sz, (j + k + colour) & 1);
+  };
   if (l == last) {
+    const double t0 = now();
+    std::fill(L.x.begin(), L.x.end(), 0.0f);
+    auto sweep = [&](int colour) {
+      for (int k = 0; k < L.nz; ++k) half(colour, k, 0, L.ny);
+      fill_periodic_f(l, L.x);
+    };
     for (int s = 0; s < coarse_sweeps_; ++s) {
-      smooth(l, 0);
-      smooth(l, 1);
+      sweep(0);
+      sweep(1);
     }
     for (int s = 0; s < coarse_sweeps_; ++s) {
-      smooth(l, 1);
-      smooth(l, 0);
+      sweep(1);
+      sweep(0);
     }
+    times.coarsest += now() - t0;
+    times.level[l] += now() - t_in;
     return;
   }
-  const int nu = 2;  // RB-GS sweeps before and after the coarse correction
-  for (int s = 0; s < nu; ++s) {
-    smooth(l, 0);
-    smooth(l, 1);
-  }
-  residual(l);
-  Level& C = lv_[l + 1];
-  const int rx = L.ratio[0], ry = L.ratio[1], rz = L.ratio[2];
-  // Restriction = P^T (tensor product of the 1-D inverse tables).
-  (void)rx;
-  (void)ry;
-  (void)rz;
-#pragma omp parallel for collapse(2) schedule(static) if (big(C))
-  for (int K = 0; K < C.nz; ++K)
-    for (int J = 0; J < C.ny; ++J)
-      for (int I = 0; I < C.nx; ++I) {
-        double s = 0.0;
-        for (const auto& [k, wk] : L.rinv[2][K])
-          for (const auto& [j, wj] : L.rinv[1][J]) {
-            const long P0 = L.index(0, j, k);
-            double sj = 0.0;
-            for (const auto& [i, wi] : L.rinv[0][I]) sj += wi * L.r[P0 + i];
-            s += wk * wj * sj;
-          }
-        C.b[C.index(I, J, K)] = s;
+  const int nu = nu_;  // RB-GS sweeps before and after the coarse correction
+  // Pre-smoothing leg: zero x, colours R,B nu times, residual.
+  double t0 = now();
+  wavefront(L, 2 + 2 * nu, true, [&](int s, int k, int j0, int j1) {
+    if (s == 0) {
+      for (int j = j0; j < j1; ++j) {
+        float* xr = x + L.index(0, j, k);
+        for (int i = 0; i < nx; ++i) xr[i] = 0.0f;
       }
+    } else if (s <= 2 * nu) {
+      half((s - 1) & 1, k, j0, j1);
+    } else {
+      for (int j = j0; j < j1; ++j) residual_row(x, b, cx, cy, cz, dg, r, L.index(0, j, k), nx, sy, sz);
+    }
+  }, fill_f);
+  times.smooth += now() - t0;
+  t0 = now();
+  restrict_to(l);
+  times.restrict_ += now() - t0;
   vcycle(l + 1);
-  // Prolongation: linear interpolation between coarse cell centres (tensor product).
-  double* x = L.x.data();
-  const double* xc = C.x.data();
+  // Post-smoothing leg: prolongation (linear interpolation between coarse cell centres, tensor
+  // product), then colours B,R nu times.
+  t0 = now();
+  Level& C = lv_[l + 1];
+  const float* xc = C.x.data();
   const int* px = L.pidx[0].data();
   const int* py = L.pidx[1].data();
   const int* pz = L.pidx[2].data();
   const double* wx = L.pw[0].data();
   const double* wy = L.pw[1].data();
   const double* wz = L.pw[2].data();
-#pragma omp parallel for collapse(2) schedule(static) if (big(L))
-  for (int k = 0; k < L.nz; ++k)
-    for (int j = 0; j < L.ny; ++j) {
-      const long P0 = L.index(0, j, k);
-      double wyz[4];
-      long cyz[4];
-      for (int q = 0; q < 2; ++q)
-        for (int r = 0; r < 2; ++r) {
-          wyz[2 * q + r] = wz[2 * k + q] * wy[2 * j + r];
-          cyz[2 * q + r] = C.index(0, py[2 * j + r], pz[2 * k + q]);
-        }
-      for (int i = 0; i < L.nx; ++i) {
-        const int a0 = px[2 * i], a1 = px[2 * i + 1];
-        const double w0 = wx[2 * i], w1 = wx[2 * i + 1];
-        double v = 0.0;
-        for (int m = 0; m < 4; ++m) v += wyz[m] * (w0 * xc[cyz[m] + a0] + w1 * xc[cyz[m] + a1]);
-        x[P0 + i] += v;
+  wavefront(L, 1 + 2 * nu, true, [&](int s, int k, int j0, int j1) {
+    if (s == 0) {
+      // Interpolate in z and y onto a coarse row first (contiguous), then along x.
+      static thread_local std::vector<float> row;
+      if (row.size() < static_cast<std::size_t>(C.nx)) row.resize(C.nx);
+      float* __restrict cr = row.data();
+      for (int j = j0; j < j1; ++j) {
+        const long P0 = L.index(0, j, k);
+        float wyz[4];
+        long cyz[4];
+        for (int q = 0; q < 2; ++q)
+          for (int rr = 0; rr < 2; ++rr) {
+            wyz[2 * q + rr] = static_cast<float>(wz[2 * k + q] * wy[2 * j + rr]);
+            cyz[2 * q + rr] = C.index(0, py[2 * j + rr], pz[2 * k + q]);
+          }
+        const float *__restrict c0 = xc + cyz[0], *__restrict c1 = xc + cyz[1],
+                    *__restrict c2 = xc + cyz[2], *__restrict c3 = xc + cyz[3];
+#pragma omp simd
+        for (int I = 0; I < C.nx; ++I)
+          cr[I] = wyz[0] * c0[I] + wyz[1] * c1[I] + wyz[2] * c2[I] + wyz[3] * c3[I];
+        float* __restrict xr = x + P0;
+        for (int i = 0; i < nx; ++i)
+          xr[i] += static_cast<float>(wx[2 * i]) * cr[px[2 * i]] +
+                   static_cast<float>(wx[2 * i + 1]) * cr[px[2 * i + 1]];
       }
+    } else {
+      half(s & 1, k, j0, j1);
     }
-  fill_periodic(l, L.x);
-  for (int s = 0; s < nu; ++s) {
-    smooth(l, 1);
-    smooth(l, 0);
-  }
+  }, fill_f);
+  times.smooth += now() - t0;
+  times.level[l] += now() - t_in;
 }
 
 double Poisson::dot(const std::vector<double>& a, const std::vector<double>& b, int l) {
@@ -399,6 +580,7 @@ double Poisson::dot(const std::vector<double>& a, const std::vector<double>& b, 
   return reduce_rows(L, [&](int j, int k) {
     const long P0 = L.index(0, j, k);
     double s = 0.0;
+#pragma omp simd reduction(+ : s)
     for (int i = 0; i < L.nx; ++i) s += pa[P0 + i] * pb[P0 + i];
     return s;
   });
@@ -412,8 +594,8 @@ void Poisson::project(std::vector<double>& v) {
   const double mean = reduce_rows(L, [&](int j, int k) {
                         const long P0 = L.index(0, j, k);
                         double s = 0.0;
-                        for (int i = 0; i < L.nx; ++i)
-                          if (fl[P0 + i]) s += pv[P0 + i];
+#pragma omp simd reduction(+ : s)
+                        for (int i = 0; i < L.nx; ++i) s += fl[P0 + i] ? pv[P0 + i] : 0.0;
                         return s;
                       }) /
                       static_cast<double>(nfluid_);
@@ -426,77 +608,271 @@ void Poisson::project(std::vector<double>& v) {
     }
 }
 
+namespace {
+// Deterministic multi-sum over the rows of a level: row_sums(j, k, acc) adds into acc[0..N).
+template <int N, class F>
+std::array<double, N> reduce_rows_n(const Level& L, F&& row_sums) {
+  const long rows = static_cast<long>(L.ny) * L.nz;
+  const int nt = omp_get_max_threads();
+  std::vector<std::array<double, N>> part(nt);
+#pragma omp parallel num_threads(nt) if (big(L))
+  {
+    const int t = omp_get_thread_num();
+    const int tn = omp_get_num_threads();
+    const long r0 = rows * t / tn, r1 = rows * (t + 1) / tn;
+    std::array<double, N> s{};
+    for (long q = r0; q < r1; ++q) row_sums(static_cast<int>(q % L.ny), static_cast<int>(q / L.ny), s);
+    part[t] = s;
+  }
+  std::array<double, N> s{};
+  for (int t = 0; t < nt; ++t)
+    for (int m = 0; m < N; ++m) s[m] += part[t][m];
+  return s;
+}
+}  // namespace
+
 SolveStats Poisson::solve(std::vector<double>& x, std::vector<double>& b, double tol,
                           int max_iter, double scale) {
   SolveStats st;
   Level& L = lv_[0];
+  const long sy = L.sy, sz = L.sz;
+  const int nx = L.nx;
+  ++times.solves;
+  double tv = now();
   project(b);
-  std::vector<double>& r = L.b;  // CG residual = right-hand side of the V-cycle
-  std::vector<double>& z = L.x;  // preconditioned residual = V-cycle result
   const double bnorm = std::max(std::sqrt(dot(b, b, 0)), scale);
   if (bnorm == 0.0) {
     std::fill(x.begin(), x.end(), 0.0);
     st.converged = true;
+    times.cg_vector += now() - tv;
     return st;
   }
+  times.cg_vector += now() - tv;
+  double t0 = now();
   apply(0, x, cg_q_);
+  times.cg_apply += now() - t0;
+  tv = now();
   const double* pb = b.data();
-  const double* pq = cg_q_.data();
-  double* pr = r.data();
+  double* pq = cg_q_.data();
+  double* pr = cg_r_.data();
+  double* px = x.data();
+  double* pd = cg_d_.data();
+  float* fb = L.b.data();
+  const float* fx = L.x.data();
+  const float* fm = fmask_.data();
 #pragma omp parallel for collapse(2) schedule(static) if (big(L))
   for (int k = 0; k < L.nz; ++k)
     for (int j = 0; j < L.ny; ++j) {
       const long P0 = L.index(0, j, k);
-      for (int i = 0; i < L.nx; ++i) pr[P0 + i] = pb[P0 + i] - pq[P0 + i];
+      for (int i = 0; i < nx; ++i) pr[P0 + i] = pb[P0 + i] - pq[P0 + i];
     }
-  project(r);
-  double rn = std::sqrt(dot(r, r, 0));
+  project(cg_r_);
+  double rn = std::sqrt(dot(cg_r_, cg_r_, 0));
   st.initial_residual = rn / bnorm;
   st.final_residual = st.initial_residual;
   if (rn <= tol * bnorm) {
     st.converged = true;
+    times.cg_vector += now() - tv;
     return st;
   }
-  vcycle(0);
-  project(z);
-  std::copy(z.begin(), z.end(), cg_d_.begin());
-  double rz = dot(r, z, 0);
-  for (int it = 1; it <= max_iter; ++it) {
-    apply(0, cg_d_, cg_q_);
-    const double dq = dot(cg_d_, cg_q_, 0);
-    if (!(dq > 0.0) || !std::isfinite(dq)) break;  // breakdown: report as not converged
-    const double alpha = rz / dq;
-    double* px = x.data();
-    double* pd = cg_d_.data();
-    double* qq = cg_q_.data();
+  // The V-cycle input is r / rn_in (single precision, no under- or overflow); its output is
+  // scaled back by rn_in (the V-cycle is linear).
+  double rn_in = rn;
+  {
+    const double inv = 1.0 / rn_in;
 #pragma omp parallel for collapse(2) schedule(static) if (big(L))
     for (int k = 0; k < L.nz; ++k)
       for (int j = 0; j < L.ny; ++j) {
         const long P0 = L.index(0, j, k);
-        for (int i = 0; i < L.nx; ++i) {
-          px[P0 + i] += alpha * pd[P0 + i];
-          pr[P0 + i] -= alpha * qq[P0 + i];
+        for (int i = 0; i < nx; ++i) fb[P0 + i] = static_cast<float>(pr[P0 + i] * inv);
+      }
+  }
+  times.cg_vector += now() - tv;
+  // z = M r; the projection onto zero mean (singular operator) is folded into the
+  // reductions: z_p = z - m 1_fluid, r.z_p = r.z - m sum(r), q.z_p = q.z - m sum(q).
+  const bool sing = singular_ && nfluid_ > 0;
+  auto precondition = [&](double& rz, double& qz, double& mean) {
+    const double t1 = now();
+    vcycle(0);
+    times.vcycle += now() - t1;
+    ++times.vcycles;
+    const double t2 = now();
+    const double sc = rn_in;
+    const auto s = reduce_rows_n<5>(L, [&](int j, int k, std::array<double, 5>& a) {
+      const long P0 = L.index(0, j, k);
+      double a0 = 0.0, a1 = 0.0, a2 = 0.0, a3 = 0.0, a4 = 0.0;
+      if (sing) {
+#pragma omp simd reduction(+ : a0, a1, a2, a3, a4)
+        for (int i = 0; i < nx; ++i) {
+          const long P = P0 + i;
+          const double z = static_cast<double>(fx[P]) * sc;
+          const double m = fm[P];
+          a0 += pr[P] * z;
+          a1 += pq[P] * z;
+          a2 += m * z;
+          a3 += m * pr[P];
+          a4 += m * pq[P];
+        }
+      } else {
+#pragma omp simd reduction(+ : a0, a1)
+        for (int i = 0; i < nx; ++i) {
+          const long P = P0 + i;
+          const double z = static_cast<double>(fx[P]) * sc;
+          a0 += pr[P] * z;
+          a1 += pq[P] * z;
         }
       }
-    rn = std::sqrt(dot(r, r, 0));
+      a[0] += a0;
+      a[1] += a1;
+      a[2] += a2;
+      a[3] += a3;
+      a[4] += a4;
+    });
+    mean = sing ? s[2] / static_cast<double>(nfluid_) : 0.0;
+    rz = s[0] - mean * s[3];
+    qz = s[1] - mean * s[4];
+    times.cg_vector += now() - t2;
+  };
+  // One pass (a wavefront over the z-planes, as in the V-cycle): on plane t the pending update
+  // x += alpha_old d and the new direction d = z_p + beta d; on plane t - 1 q = A d and d.q
+  // (summed per thread over its rows in plane order: reproducible for a thread count).
+  // With a periodic axis (ghost copies of d between the two), or on several threads (see
+  // fuse_planes), the two stages run one after the other.
+  const double *__restrict cx = L.cx.data(), *__restrict cy = L.cy.data(),
+               *__restrict cz = L.cz.data(), *__restrict dg = L.diag.data();
+  auto direction_and_apply = [&](double alpha_old, double beta, double mean) -> double {
+    const double sc = rn_in;
+    auto stage_d = [&](int k, int j0, int j1) {
+      for (int j = j0; j < j1; ++j) {
+        const long P0 = L.index(0, j, k);
+        double* __restrict xx = px + P0;
+        double* __restrict dd = pd + P0;
+        const float* __restrict zz = fx + P0;
+        const float* __restrict mm = fm + P0;
+        if (alpha_old != 0.0) {
+#pragma omp simd
+          for (int i = 0; i < nx; ++i) xx[i] += alpha_old * dd[i];
+        }
+        if (sing) {
+#pragma omp simd
+          for (int i = 0; i < nx; ++i)
+            dd[i] = (static_cast<double>(zz[i]) * sc - mm[i] * mean) + beta * dd[i];
+        } else {
+#pragma omp simd
+          for (int i = 0; i < nx; ++i) dd[i] = static_cast<double>(zz[i]) * sc + beta * dd[i];
+        }
+      }
+    };
+    auto stage_a = [&](int k, int j0, int j1) -> double {
+      double s = 0.0;
+      for (int j = j0; j < j1; ++j) {
+        const long P0 = L.index(0, j, k);
+        const double* __restrict d = pd;
+        double* __restrict q = pq;
+        double sr = 0.0;
+#pragma omp simd reduction(+ : sr)
+        for (int i = 0; i < nx; ++i) {
+          const long P = P0 + i;
+          const double v = dg[P] * d[P] - (cx[P] * d[P - 1] + cx[P + 1] * d[P + 1] +
+                                           cy[P] * d[P - sy] + cy[P + sy] * d[P + sy] +
+                                           cz[P] * d[P - sz] + cz[P + sz] * d[P + sz]);
+          q[P] = v;
+          sr += d[P] * v;
+        }
+        s += sr;
+      }
+      return s;
+    };
+    const int nt = omp_get_max_threads();
+    std::vector<double> part(nt, 0.0);
+    if (!fuse_planes(L)) {
+#pragma omp parallel num_threads(nt) if (big(L))
+      {
+        const int t = omp_get_thread_num(), tn = omp_get_num_threads();
+        const int j0 = L.ny * t / tn, j1 = L.ny * (t + 1) / tn;
+        for (int k = 0; k < L.nz; ++k) stage_d(k, j0, j1);
+      }
+      fill_periodic(0, cg_d_);
+#pragma omp parallel num_threads(nt) if (big(L))
+      {
+        const int t = omp_get_thread_num(), tn = omp_get_num_threads();
+        const int j0 = L.ny * t / tn, j1 = L.ny * (t + 1) / tn;
+        double s = 0.0;
+        for (int k = 0; k < L.nz; ++k) s += stage_a(k, j0, j1);
+        part[t] = s;
+      }
+    } else {
+#pragma omp parallel num_threads(nt) if (big(L))
+      {
+        const int t = omp_get_thread_num(), tn = omp_get_num_threads();
+        const int j0 = L.ny * t / tn, j1 = L.ny * (t + 1) / tn;
+        double s = 0.0;
+        for (int st = 0; st <= L.nz; ++st) {
+          if (st < L.nz) stage_d(st, j0, j1);
+          if (st >= 1) s += stage_a(st - 1, j0, j1);
+#pragma omp barrier
+        }
+        part[t] = s;
+      }
+    }
+    double s = 0.0;
+    for (double v : part) s += v;
+    return s;
+  };
+  double rz = 0.0, qz = 0.0, mean = 0.0, dq = 0.0, alpha = 0.0;
+  precondition(rz, qz, mean);
+  double beta = 0.0;
+  for (int it = 1; it <= max_iter; ++it) {
+    t0 = now();
+    const double dq_new = direction_and_apply(alpha, beta, mean);
+    times.cg_apply += now() - t0;
+    if (!(dq_new > 0.0) || !std::isfinite(dq_new)) break;  // breakdown: report as not converged
+    dq = dq_new;
+    alpha = rz / dq;
+    // r -= alpha q, r.r, and the V-cycle input r / rn (previous norm) in one pass; the update
+    // x += alpha d follows in the next direction pass (or below, at convergence).
+    tv = now();
+    const double inv = 1.0 / rn;
+    rn_in = rn;
+    const double rr = reduce_rows(L, [&](int j, int k) {
+      const long P0 = L.index(0, j, k);
+      double* __restrict rrp = pr + P0;
+      const double* __restrict qq = pq + P0;
+      float* __restrict ff = fb + P0;
+      double s = 0.0;
+#pragma omp simd reduction(+ : s)
+      for (int i = 0; i < nx; ++i) {
+        const double rv = rrp[i] - alpha * qq[i];
+        rrp[i] = rv;
+        ff[i] = static_cast<float>(rv * inv);
+        s += rv * rv;
+      }
+      return s;
+    });
+    times.cg_vector += now() - tv;
+    rn = std::sqrt(rr);
     st.iterations = it;
     st.final_residual = rn / bnorm;
+    ++times.iterations;
     if (rn <= tol * bnorm) {
       st.converged = true;
       break;
     }
-    vcycle(0);
-    project(z);
-    const double rz_new = dot(r, z, 0);
-    const double beta = rz_new / rz;
-    rz = rz_new;
-    const double* pz = z.data();
+    precondition(rz, qz, mean);
+    // Flexible beta (Notay 2000): -(z . A d) / (d . A d).
+    beta = -qz / dq;
+  }
+  // The pending update x += alpha d of the last iteration.
+  if (alpha != 0.0) {
+    tv = now();
 #pragma omp parallel for collapse(2) schedule(static) if (big(L))
     for (int k = 0; k < L.nz; ++k)
       for (int j = 0; j < L.ny; ++j) {
         const long P0 = L.index(0, j, k);
-        for (int i = 0; i < L.nx; ++i) pd[P0 + i] = pz[P0 + i] + beta * pd[P0 + i];
+#pragma omp simd
+        for (int i = 0; i < nx; ++i) px[P0 + i] += alpha * pd[P0 + i];
       }
+    times.cg_vector += now() - tv;
   }
   return st;
 }

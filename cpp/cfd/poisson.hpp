@@ -14,15 +14,32 @@
 // Multigrid (cell-centred, e.g. Trottenberg, Oosterlee & Schueller, "Multigrid", 2001, ch. 5):
 // each axis with n >= 2 cells is coarsened by 2 (down to <= 2 cells); the coarse face coefficient is the sum of the
 // fine face coefficients it covers divided by the coarsening ratio normal to the face (for a
-// uniform grid exactly the rediscretised operator A_c/d_c); restriction sums the residuals of
-// the children, prolongation injects the coarse correction (P = R^T). Smoother: red-black
-// Gauss-Seidel, colours in the order R,B before and B,R after the coarse correction, so the
-// V-cycle is a symmetric positive definite operator and may precondition CG. Red-black order
-// makes every sweep independent of the thread count, so the whole solve is bitwise
-// reproducible; reductions are summed per thread in a fixed order.
+// uniform grid exactly the rediscretised operator A_c/d_c); restriction is P^T of the linear
+// prolongation (applied axis by axis). Smoother: red-black Gauss-Seidel, colours in the order
+// R,B before and B,R after the coarse correction, so the V-cycle is a symmetric positive
+// definite operator and may precondition CG. Red-black order makes every sweep independent of
+// the thread count, so the whole solve is bitwise reproducible; reductions are summed per
+// thread in a fixed order.
+//
+// Precision and data movement (performance, benchmarks/cfd/results/icofoam.md): the outer CG
+// (its vectors, the operator A and every reduction) is double. The V-cycle is only the
+// preconditioner and runs in single precision (a mixed-precision preconditioner, e.g.
+// Goeddeke, Strzodka & Turek 2007, Int. J. Parallel Emerg. Distrib. Syst. 22:221): it halves
+// the memory traffic of the dominant part of the solve; its rounding (1e-7 relative) makes the
+// preconditioner slightly non-linear, so CG uses the flexible beta of Notay (2000, SIAM J. Sci.
+// Comput. 22:1444), beta = -(z_new . A d)/(d . A d), equal to the classical one in exact
+// arithmetic and robust to a variable preconditioner. Its input is scaled by 1/||r|| so that no
+// residual under- or overflows single precision. On levels without a periodic axis, run on one
+// thread, the smoothing sweeps of one V-cycle leg (with the residual, or the prolongation) are
+// fused into one pass over the z-planes (a wavefront: stage s works on plane t - s at step t,
+// so every stage sees exactly the values the separate sweeps would see): the same arithmetic
+// as separate sweeps, one trip through memory; so are the CG direction update and q = A d. On
+// several threads the stages run one after the other (a barrier per plane would cost a time
+// slice whenever a thread of the shared machine is descheduled); the results are the same.
 #pragma once
 
 #include <cstdint>
+#include <ctime>
 #include <utility>
 #include <vector>
 
@@ -46,10 +63,38 @@ struct Level {
   std::vector<int> pidx[3];
   std::vector<double> pw[3];
   std::vector<std::vector<std::pair<int, double>>> rinv[3];
-  // Face coefficients at the west/south/bottom face of each cell (padded layout of grid.hpp).
-  std::vector<double> cx, cy, cz, diag, inv_diag;
-  std::vector<double> x, b, r;
+  // Restriction = P^T as compressed rows per axis: coarse index I takes the fine indices
+  // ridx[rptr[I] .. rptr[I+1]) with weights rw.
+  std::vector<int> rptr[3], ridx[3];
+  std::vector<float> rw[3];
+  // Face coefficients at the west/south/bottom face of each cell (padded layout of grid.hpp),
+  // double (the operator of the outer CG; the coarse levels keep them only for the setup).
+  std::vector<double> cx, cy, cz, diag;
+  // Single-precision copies of the V-cycle (preconditioner) and its work arrays.
+  std::vector<float> fcx, fcy, fcz, fdiag, finv;
+  std::vector<float> x, b, r;
+  std::vector<float> tmp1, tmp2;  // axis-by-axis restriction
   long index(int i, int j, int k) const { return (i + 1) + sy * (j + 1) + sz * (k + 1); }
+};
+
+// CPU time of the calling thread [s]: the profiling clock (on a shared machine a wall clock
+// would count the waits for a core).
+inline double cpu_now() {
+  timespec t;
+  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &t);
+  return static_cast<double>(t.tv_sec) + 1e-9 * static_cast<double>(t.tv_nsec);
+}
+
+// Accumulated CPU time of the calling thread in the parts of the solves [s] (profiling).
+struct PoissonTimes {
+  double cg_apply = 0.0;   // q = A d with d.q (double operator)
+  double cg_vector = 0.0;  // vector updates, reductions, precision conversions of CG
+  double vcycle = 0.0;     // the whole preconditioner
+  double smooth = 0.0;     // fused smoothing passes (incl. the residual / prolongation stages)
+  double restrict_ = 0.0;  // restriction
+  double coarsest = 0.0;   // sweeps on the coarsest level
+  std::vector<double> level;  // inclusive time of the V-cycle from each level down
+  long solves = 0, iterations = 0, vcycles = 0;
 };
 
 struct SolveStats {
@@ -79,18 +124,24 @@ class Poisson {
   int levels() const { return static_cast<int>(lv_.size()); }
   const Level& level(int l) const { return lv_[l]; }
   std::size_t bytes() const;
+  PoissonTimes times;
+  void reset_times();
 
  private:
   std::vector<Level> lv_;
   std::vector<std::uint8_t> fluid_;  // fine-level cells that carry an unknown (not solid)
+  std::vector<float> fmask_;         // the same as 1 / 0 (vectorisable masks)
   long nfluid_ = 0;
   bool singular_ = false;
   int coarse_sweeps_ = 0;
-  std::vector<double> cg_r_, cg_z_, cg_d_, cg_q_;
+  // RB-GS sweeps before and after the coarse correction: 3 and 4 cut the iterations of the
+  // default nozzle from 12 to 10 and 9 per step but not the time (measured).
+  int nu_ = 2;
+  std::vector<double> cg_r_, cg_d_, cg_q_;
 
   void fill_periodic(int l, std::vector<double>& x);
-  void smooth(int l, int colour);
-  void residual(int l);
+  void fill_periodic_f(int l, std::vector<float>& x);
+  void restrict_to(int l);
   void vcycle(int l);
   void project(std::vector<double>& v);
   double dot(const std::vector<double>& a, const std::vector<double>& b, int l);

@@ -37,12 +37,26 @@
 // left, the first of them takes it all); if all 8 neighbours are solid the force is counted in `DepositStats::solid_impulse` and not deposited (reported, never silent).
 // A centre outside the box (a particle that left during a step; the DEM removes it at the next
 // flight-interval boundary) is clamped: it samples and feeds the boundary cell.
+//
+// Cost (benchmarks/coupling/bench_exchange.py, results_exchange.md): the exchange runs in blocks
+// of kBlock particles, in passes of short loops with independent iterations (structure of arrays),
+// which the compiler vectorises and the out-of-order core overlaps: per axis the cell and the 1-D
+// stencils (uniform axes by arithmetic on (x - x0)/h, graded ones by the lookup table and one face
+// comparison; ghost rules as selects), then per velocity component the 8 corner loads and the
+// weighted sum, then Re_p, the drag law and the force in one loop without calls (the
+// Schiller-Naumann power by `pow_positive` below: glibc's scalar pow() alone cost ~50 ns per
+// particle). The velocity gradient is a separate instantiation (no drag law uses it). No
+// allocation per exchange; the deposit keeps its scratch between calls and prefetches the cells
+// it will add into. Every particle's arithmetic is the same whatever its block, lane or thread,
+// so the results are bit-identical for any thread count.
 #pragma once
 
 #include <algorithm>
+#include <bit>
 #include <cmath>
 #include <cstddef>
 #include <cstdint>
+#include <limits>
 #include <numbers>
 #include <stdexcept>
 #include <string>
@@ -59,6 +73,75 @@ namespace powderstream::coupling {
 using cfd::Side;
 
 // ---------------------------------------------------------------------------------------------
+// c ? a : b by bit masks. Same value as the conditional; written so because the compiler turns
+// a conditional between two long expressions back into a branch, which stops vectorisation.
+inline double select_bits(bool c, double a, double b) {
+  const std::uint64_t m = -static_cast<std::uint64_t>(c);
+  return std::bit_cast<double>((std::bit_cast<std::uint64_t>(a) & m) |
+                               (std::bit_cast<std::uint64_t>(b) & ~m));
+}
+
+// x^p for a positive normal x and a constant p, as exp(p ln x), written with plain IEEE
+// operations only (no calls, no branches) so that a loop of it vectorises and gives the same bits
+// in the vector and scalar code (no -ffast-math; deterministic for a given build).
+// ln x: x = 2^e m with m in [sqrt(1/2), sqrt(2)), ln m = 2 atanh(s), s = (m - 1)/(m + 1),
+// |s| <= 0.1716, the odd series to s^23 (truncation < 0.0295^12 / 25 ~ 1e-20 relative);
+// exp y: y = k ln2 + r, |r| <= ln2/2 (Cody & Waite 1980 split of ln2, the fdlibm constants), the
+// Taylor series of e^r to r^13 (truncation 0.347^14 / 14! ~ 4e-18), times 2^k by exponent bits.
+// Error: the rounding of y = p ln x carries |y| eps into e^y (|y| <= 4.75 for Re <= 1000);
+// measured <= 7 ulp of the Schiller-Naumann factor against numpy's power (tests/coupling).
+inline double pow_positive(double x, double p) {
+  constexpr double ln2_hi = 6.93147180369123816490e-01;  // [-] high part, trailing zero bits
+  constexpr double ln2_lo = 1.90821492927058770002e-10;  // [-] ln2 - ln2_hi
+  constexpr double inv_ln2 = 1.44269504088896338700e+00;
+  constexpr double magic = 6755399441055744.0;  // 1.5 * 2^52: x + magic - magic rounds to integer
+  const std::uint64_t b = std::bit_cast<std::uint64_t>(x);
+  std::int64_t e = static_cast<std::int64_t>(b >> 52) - 1023;
+  double m = std::bit_cast<double>((b & 0x000FFFFFFFFFFFFFull) | 0x3FF0000000000000ull);
+  const bool big = m > std::numbers::sqrt2;
+  m = big ? 0.5 * m : m;
+  e = big ? e + 1 : e;
+  const double s = (m - 1.0) / (m + 1.0);
+  const double s2 = s * s;
+  double q = 1.0 / 23.0;
+  q = q * s2 + 1.0 / 21.0;
+  q = q * s2 + 1.0 / 19.0;
+  q = q * s2 + 1.0 / 17.0;
+  q = q * s2 + 1.0 / 15.0;
+  q = q * s2 + 1.0 / 13.0;
+  q = q * s2 + 1.0 / 11.0;
+  q = q * s2 + 1.0 / 9.0;
+  q = q * s2 + 1.0 / 7.0;
+  q = q * s2 + 1.0 / 5.0;
+  q = q * s2 + 1.0 / 3.0;
+  q = q * s2 + 1.0;
+  const double fe = static_cast<double>(e);
+  // ln x = e ln2 + 2 s q; the small terms first, the exact e * ln2_hi last
+  const double lnx = fe * ln2_hi + (fe * ln2_lo + 2.0 * s * q);
+  const double y = p * lnx;
+  const double t = y * inv_ln2 + magic;
+  const double kf = t - magic;  // round(y / ln2)
+  const std::int64_t k = std::bit_cast<std::int64_t>(t) - std::bit_cast<std::int64_t>(magic);
+  const double r = (y - kf * ln2_hi) - kf * ln2_lo;
+  double ex = 1.0 / 6227020800.0;  // 1/13!
+  ex = ex * r + 1.0 / 479001600.0;
+  ex = ex * r + 1.0 / 39916800.0;
+  ex = ex * r + 1.0 / 3628800.0;
+  ex = ex * r + 1.0 / 362880.0;
+  ex = ex * r + 1.0 / 40320.0;
+  ex = ex * r + 1.0 / 5040.0;
+  ex = ex * r + 1.0 / 720.0;
+  ex = ex * r + 1.0 / 120.0;
+  ex = ex * r + 1.0 / 24.0;
+  ex = ex * r + 1.0 / 6.0;
+  ex = ex * r + 0.5;
+  ex = ex * r + 1.0;
+  ex = ex * r + 1.0;
+  const double scale = std::bit_cast<double>(static_cast<std::uint64_t>(k + 1023) << 52);
+  return ex * scale;
+}
+
+// ---------------------------------------------------------------------------------------------
 // Drag laws. Each is a pure function of what the coupling computed once per particle:
 // the relative velocity magnitude is carried in Re_p. They return the factor f(Re_p) by which
 // the drag exceeds Stokes drag, F = 3 pi mu d (u_f - u_p) * f(Re_p).
@@ -73,13 +156,25 @@ inline double stokes_factor(double /*re*/) { return 1.0; }
 // Re_p < 1000, i.e. F = Stokes x (1 + 0.15 Re_p^0.687). Beyond Re_p = 1000 the Newton regime
 // C_D = 0.44 is used (Clift, Grace & Weber 1978, "Bubbles, drops and particles", table 5.2), i.e.
 // F / F_Stokes = C_D Re / 24 = 0.44 Re / 24; the two meet within 0.4% at Re = 1000.
+// Branch-free (vectorisable): the power is evaluated on Re clamped to [1e-30, 1000] and the
+// branch chosen by a select. Below Re = 1e-30 the term 0.15 Re^0.687 < 4e-22 vanishes against 1
+// in double precision, so the clamp is exact; a NaN Re gives a NaN factor (Newton branch).
 inline double schiller_naumann_factor(double re) {
-  if (re < 1000.0) return 1.0 + 0.15 * std::pow(re, 0.687);
-  return 0.44 * re / 24.0;
+  double x = re < 1000.0 ? re : 1000.0;
+  x = x > 1e-30 ? x : 1e-30;
+  const double lo = 1.0 + 0.15 * pow_positive(x, 0.687);
+  const double hi = 0.44 * re / 24.0;
+  return select_bits(re < 1000.0, lo, hi);
 }
 
 inline double drag_factor(DragLaw law, double re) {
   return law == DragLaw::stokes ? stokes_factor(re) : schiller_naumann_factor(re);
+}
+
+template <DragLaw law>
+inline double drag_factor_t(double re) {
+  if constexpr (law == DragLaw::stokes) return stokes_factor(re);
+  else return schiller_naumann_factor(re);
 }
 
 inline DragLaw drag_law_from_name(const std::string& name) {
@@ -89,18 +184,31 @@ inline DragLaw drag_law_from_name(const std::string& name) {
 }
 
 // ---------------------------------------------------------------------------------------------
-// Cell location along one graded axis in O(1): a uniform table of bins no wider than the
-// smallest cell holds, for each bin, the cell that contains the bin's lower end; a point is
-// then at most one cell further (bin width <= min cell width).
+// Cell location along one graded axis in O(1): a uniform table of bins narrower than the
+// smallest cell holds, for each bin, the lowest cell a point of the bin can be in (the cell of
+// the bin's lower end, taken a rounding margin lower); a point is then in that cell or the next
+// (bin width < min cell width), decided by one comparison with a face. On a uniform axis the
+// table is the identity, i.e. plain index arithmetic floor((x - x0)/h) plus that comparison.
 struct AxisLocator {
   std::vector<double> xf;      // [m] n+1 face coordinates
   std::vector<double> xc;      // [m] n+2 centres incl. the two ghost centres (index c+1)
   std::vector<int> table;      // bin -> first candidate cell
+  std::vector<double> w;       // [m] n: width of cell i
   std::vector<double> inv_w;   // [1/m] n: 1 / width of cell i (face-lattice spacing)
   std::vector<double> inv_cd;  // [1/m] n+1: 1 / (xc[i0+1] - xc[i0]) for i0 = -1..n-1 (index i0+1)
-  double x0 = 0.0, inv_bin = 0.0;
+  double x0 = 0.0, inv_bin = 0.0, smax = 0.0;
   int n = 0;
   Side lo = Side::free, hi = Side::free;
+  // Ghost centre-lattice nodes -1 and n as (interior index, factor): wall -> mirror of the
+  // boundary cell (factor -1), free -> copy (+1), periodic -> the opposite cell (+1).
+  int lo_idx = 0, hi_idx = 0;
+  double lo_g = 1.0, hi_g = 1.0;
+  // True when every bin's points lie in table[b] or table[b] + 1 (checked at construction;
+  // false only if the table cap below was hit): the one-comparison path is then exact.
+  bool exact1 = true;
+  // True when the faces are x0 + i h to 1e-12 h: the exchange then locates by arithmetic.
+  bool uniform = false;
+  double inv_h = 0.0;  // [1/m] 1/h of a uniform axis
 
   AxisLocator() = default;
   AxisLocator(const cfd::Axis& a, Side lo_, Side hi_) : xf(a.faces), xc(a.centre), n(a.n),
@@ -108,39 +216,72 @@ struct AxisLocator {
     double hmin = a.width[1];
     for (int i = 1; i <= n; ++i) hmin = std::min(hmin, a.width[i]);
     const double len = xf[n] - xf[0];
-    // Bins no wider than the finest cell; capped so a pathological grading cannot blow memory
-    // (beyond the cap the forward walk below takes a few more steps, still exact).
+    // Bins narrower than the finest cell (one bin more than cells fit); capped so a
+    // pathological grading cannot blow memory (beyond the cap, see exact1).
     const std::size_t nbins = std::min<std::size_t>(
-        std::max<std::size_t>(1, static_cast<std::size_t>(std::ceil(len / hmin))), 1u << 20);
+        static_cast<std::size_t>(std::ceil(len / hmin)) + 1, 1u << 20);
+    w.resize(n);
     inv_w.resize(n);
-    for (int i = 0; i < n; ++i) inv_w[i] = 1.0 / a.width[i + 1];
+    for (int i = 0; i < n; ++i) {
+      w[i] = a.width[i + 1];
+      inv_w[i] = 1.0 / a.width[i + 1];
+    }
     inv_cd.resize(n + 1);
     for (int i = 0; i <= n; ++i) inv_cd[i] = 1.0 / (xc[i + 1] - xc[i]);
     x0 = xf[0];
     inv_bin = static_cast<double>(nbins) / len;
     table.resize(nbins + 1);
-    int c = 0;
-    for (std::size_t b = 0; b <= nbins; ++b) {
-      const double xb = x0 + static_cast<double>(b) / inv_bin;
-      while (c < n - 1 && xb >= xf[c + 1]) ++c;
-      table[b] = c;
+    smax = static_cast<double>(nbins);
+    // [m] bound of the rounding of the bin index s = (x - x0) inv_bin, in x units (a few ulp of
+    // the coordinates), so that every point the kernel maps to bin b lies in
+    // [x_b - margin, x_{b+1} + margin].
+    const double margin = 32.0 * std::numeric_limits<double>::epsilon() *
+                          (std::fabs(xf[0]) + std::fabs(xf[n]) + len);
+    auto bin_lo = [&](std::size_t b) { return x0 + static_cast<double>(b) / inv_bin; };
+    for (std::size_t b = 0; b <= nbins; ++b) table[b] = cell_search(bin_lo(b) - margin);
+    for (std::size_t b = 0; b < nbins; ++b)
+      exact1 = exact1 && cell_search(bin_lo(b + 1) + margin) <= table[b] + 1;
+    {
+      const double h = len / n;
+      double dev = 0.0;
+      for (int i = 0; i <= n; ++i) dev = std::max(dev, std::fabs(xf[i] - (x0 + i * h)));
+      uniform = dev <= 1e-12 * h;
+      inv_h = 1.0 / h;
     }
+    lo_idx = lo == Side::periodic ? n - 1 : 0;
+    hi_idx = hi == Side::periodic ? 0 : n - 1;
+    lo_g = lo == Side::wall ? -1.0 : 1.0;
+    hi_g = hi == Side::wall ? -1.0 : 1.0;
+  }
+
+  // Cell by binary search (construction and reference): xf[i] <= x < xf[i+1], clamped.
+  int cell_search(double x) const {
+    const int c = static_cast<int>(std::upper_bound(xf.begin(), xf.end(), x) - xf.begin()) - 1;
+    return std::clamp(c, 0, n - 1);
+  }
+
+  // The bin of x (clamped; NaN -> 0).
+  int bin(double x) const {
+    double s = (x - x0) * inv_bin;
+    s = s > 0.0 ? s : 0.0;  // also maps NaN to 0
+    s = s < smax ? s : smax;
+    return static_cast<int>(s);
   }
 
   // Cell i with xf[i] <= x < xf[i+1], clamped to [0, n-1] for points outside the axis.
-  // Branch-free in the common case: the bin gives the cell or the one below it (bin width <=
-  // finest cell), and a comparison adds 0 or 1 (a data-dependent branch here would be
-  // mispredicted half the time for a random stream).
-  int cell(double x) const {
-    double s = (x - x0) * inv_bin;
-    s = s > 0.0 ? s : 0.0;  // also maps NaN to 0
-    const double smax = static_cast<double>(table.size() - 1);
-    s = s < smax ? s : smax;
-    int c = table[static_cast<std::size_t>(s)];
+  // Branch-free: the bin gives the cell or the one below it, and a comparison adds 0 or 1 (a
+  // data-dependent branch here would be mispredicted half the time for a random stream).
+  int cell_fast(double x) const {
+    int c = table[bin(x)];
     c += static_cast<int>(x >= xf[c + 1]) & static_cast<int>(c < n - 1);
-    if (c < n - 1 && x >= xf[c + 1]) [[unlikely]] {  // only after the table cap (extreme grading)
-      while (c < n - 1 && x >= xf[c + 1]) ++c;
-    }
+    return c;
+  }
+
+  int cell(double x) const {
+    if (exact1) [[likely]] return cell_fast(x);
+    int c = table[bin(x)];  // beyond the table cap: walk (still exact)
+    while (c < n - 1 && x >= xf[c + 1]) ++c;
+    while (c > 0 && x < xf[c]) --c;
     return c;
   }
 };
@@ -154,16 +295,13 @@ struct Stencil1 {
   double dinv = 0.0;  // [1/m] 1 / node spacing (0 where clamped: zero derivative)
 };
 
-// Face lattice (nodes at xf[0..n]); cell = the host cell of x.
-inline Stencil1 face_stencil(const AxisLocator& A, int cell, double x) {
-  Stencil1 s;
-  s.i0 = cell;
-  s.dinv = A.inv_w[cell];
-  double t = (x - A.xf[cell]) * s.dinv;
-  if (t < 0.0) { t = 0.0; s.dinv = 0.0; }
-  if (t > 1.0) { t = 1.0; s.dinv = 0.0; }
-  s.t = t;
-  return s;
+// Clamp of a stencil coordinate to the node interval [0, 1] (a point beyond the last node takes
+// the end value: constant extrapolation, zero derivative); selects, no branches.
+inline void clamp_unit(double& t, double& dinv) {
+  const double tc0 = t < 0.0 ? 0.0 : t;
+  const double tc = tc0 > 1.0 ? 1.0 : tc0;
+  dinv = (t < 0.0) | (t > 1.0) ? 0.0 : dinv;
+  t = tc;
 }
 
 // Centre lattice (nodes at the centres, ghost centres beyond the first and last).
@@ -172,30 +310,19 @@ inline Stencil1 centre_stencil(const AxisLocator& A, int cell, double x) {
   // Lower node: the centre below x (xc[c+1] is the centre of cell c); branch-free.
   const int i0 = cell - static_cast<int>(x < A.xc[cell + 1]);
   s.dinv = A.inv_cd[i0 + 1];
-  double t = (x - A.xc[i0 + 1]) * s.dinv;
-  if (t < 0.0) { t = 0.0; s.dinv = 0.0; }
-  if (t > 1.0) { t = 1.0; s.dinv = 0.0; }
+  s.t = (x - A.xc[i0 + 1]) * s.dinv;
+  clamp_unit(s.t, s.dinv);
   s.i0 = i0;
-  s.t = t;
   return s;
 }
 
 // A centre-lattice node index in [-1, n] mapped to an interior index and a factor
 // (ghost value = factor * interior value): wall -> mirror (-1), free -> copy (+1),
-// periodic -> the opposite side (+1).
+// periodic -> the opposite side (+1). Selects, no branches.
 inline int resolve_centre(const AxisLocator& A, int i, double& factor) {
-  factor = 1.0;
-  if (i < 0) {
-    if (A.lo == Side::periodic) return A.n - 1;
-    if (A.lo == Side::wall) factor = -1.0;
-    return 0;
-  }
-  if (i >= A.n) {
-    if (A.hi == Side::periodic) return 0;
-    if (A.hi == Side::wall) factor = -1.0;
-    return A.n - 1;
-  }
-  return i;
+  const bool below = i < 0, above = i >= A.n;
+  factor = below ? A.lo_g : (above ? A.hi_g : 1.0);
+  return below ? A.lo_idx : (above ? A.hi_idx : i);
 }
 
 // A strided read-only 3-D view [k][j][i] (numpy strides in elements).
@@ -206,19 +333,12 @@ struct View3 {
   double at(int k, int j, int i) const { return data[k * sk + j * sj + i * si]; }
 };
 
-// Per-particle result of the interpolation.
-struct Sample {
-  double u[3];     // [m/s] gas velocity at the centre
-  double g[3][3];  // [1/s] velocity gradient, g[a][b] = d u_a / d x_b
-};
-
 // The geometry the exchange needs: the three axis locators and the solid mask.
 class Mesh {
  public:
   AxisLocator ax[3];
   int nx = 0, ny = 0, nz = 0;
   std::vector<std::uint8_t> solid;  // (nz, ny, nx), C order, 1 = solid
-  std::vector<double> vol;          // (nz, ny, nx) [m^3] cell volumes
 
   Mesh(const cfd::Axis& x, const cfd::Axis& y, const cfd::Axis& z, const int sides[6],
        const std::uint8_t* solid_mask) {
@@ -235,14 +355,9 @@ class Mesh {
     ny = y.n;
     nz = z.n;
     const std::size_t nc = static_cast<std::size_t>(nx) * ny * nz;
+    if (nc >= (std::size_t(1) << 32)) throw std::invalid_argument("grid too large (>= 2^32 cells)");
     solid.assign(nc, 0);
     if (solid_mask) std::copy(solid_mask, solid_mask + nc, solid.begin());
-    if (nc >= (std::size_t(1) << 32)) throw std::invalid_argument("grid too large (>= 2^32 cells)");
-    vol.resize(nc);
-    for (int k = 0; k < nz; ++k)
-      for (int j = 0; j < ny; ++j)
-        for (int i = 0; i < nx; ++i)
-          vol[lin(i, j, k)] = x.dx(i) * y.dx(j) * z.dx(k);
   }
 
   std::size_t lin(int i, int j, int k) const {
@@ -251,103 +366,32 @@ class Mesh {
                                               static_cast<std::size_t>(ny) * k);
   }
 
+  // [m^3] volume of cell (i, j, k) from the axis widths (no (nz, ny, nx) array: one cache line
+  // fewer per deposit target on a large grid).
+  double volume(int i, int j, int k) const { return ax[0].w[i] * ax[1].w[j] * ax[2].w[k]; }
+
   void locate(const double* p, int c[3]) const {
     c[0] = ax[0].cell(p[0]);
     c[1] = ax[1].cell(p[1]);
     c[2] = ax[2].cell(p[2]);
   }
 
-  // Both 1-D stencils of one axis (face lattice and centre lattice), resolved to storage
-  // indices; the ghost factors of the centre lattice (wall mirror -1) are folded into its
-  // weights. Computed once per particle and shared by the three components.
-  struct AxisStencils {
-    int fi[2], ci[2];      // face-lattice and centre-lattice node indices (interior)
-    double fw[2], cw[2];   // linear weights (centre: times the ghost factor)
-    double fd[2], cd[2];   // derivative weights [1/m] (centre: times the ghost factor)
-  };
-
-  void axis_stencils(int a, int cell, double x, AxisStencils& S) const {
-    const AxisLocator& A = ax[a];
-    const Stencil1 f = face_stencil(A, cell, x);
-    S.fi[0] = f.i0;
-    S.fi[1] = f.i0 + 1;
-    S.fw[0] = 1.0 - f.t;
-    S.fw[1] = f.t;
-    S.fd[0] = -f.dinv;
-    S.fd[1] = f.dinv;
-    const Stencil1 c = centre_stencil(A, cell, x);
-    double g0, g1;
-    S.ci[0] = resolve_centre(A, c.i0, g0);
-    S.ci[1] = resolve_centre(A, c.i0 + 1, g1);
-    S.cw[0] = g0 * (1.0 - c.t);
-    S.cw[1] = g1 * c.t;
-    S.cd[0] = -g0 * c.dinv;
-    S.cd[1] = g1 * c.dinv;
-  }
-
-  // Trilinear value of one staggered component `comp` (0 = u on x-faces, ...) and, if grad, its
-  // three derivatives (exact derivatives of the same trilinear interpolant). comp and grad are
-  // compile-time so the lattice choice and the gradient vanish from the loop.
-  template <int comp, bool grad>
-  static void interp_component(const View3& f, const AxisStencils S[3], double& val, double* d) {
-    const int* ix = comp == 0 ? S[0].fi : S[0].ci;
-    const int* iy = comp == 1 ? S[1].fi : S[1].ci;
-    const int* iz = comp == 2 ? S[2].fi : S[2].ci;
-    const double* wx = comp == 0 ? S[0].fw : S[0].cw;
-    const double* wy = comp == 1 ? S[1].fw : S[1].cw;
-    const double* wz = comp == 2 ? S[2].fw : S[2].cw;
-    const double* dx = comp == 0 ? S[0].fd : S[0].cd;
-    const double* dy = comp == 1 ? S[1].fd : S[1].cd;
-    const double* dz = comp == 2 ? S[2].fd : S[2].cd;
-    const std::ptrdiff_t o0 = ix[0] * f.si, o1 = ix[1] * f.si;
-    double v = 0.0, gx = 0.0, gy = 0.0, gz = 0.0;
-    for (int qz = 0; qz < 2; ++qz)
-      for (int qy = 0; qy < 2; ++qy) {
-        const double* row = f.data + iz[qz] * f.sk + iy[qy] * f.sj;
-        const double a0 = row[o0], a1 = row[o1];
-        const double lx = wx[0] * a0 + wx[1] * a1;  // linear in x along this row
-        v += wy[qy] * wz[qz] * lx;
-        if constexpr (grad) {
-          gx += wy[qy] * wz[qz] * (dx[0] * a0 + dx[1] * a1);
-          gy += dy[qy] * wz[qz] * lx;
-          gz += wy[qy] * dz[qz] * lx;
-        }
-      }
-    val = v;
-    if constexpr (grad) {
-      d[0] = gx;
-      d[1] = gy;
-      d[2] = gz;
-    }
-  }
-
-  void sample(const View3& u, const View3& v, const View3& w, const double* p, bool grad,
-              Sample& out) const {
-    int c[3];
-    locate(p, c);
-    AxisStencils S[3];
-    for (int a = 0; a < 3; ++a) axis_stencils(a, c[a], p[a], S[a]);
-    if (grad) {
-      interp_component<0, true>(u, S, out.u[0], out.g[0]);
-      interp_component<1, true>(v, S, out.u[1], out.g[1]);
-      interp_component<2, true>(w, S, out.u[2], out.g[2]);
-    } else {
-      interp_component<0, false>(u, S, out.u[0], nullptr);
-      interp_component<1, false>(v, S, out.u[1], nullptr);
-      interp_component<2, false>(w, S, out.u[2], nullptr);
-    }
-  }
-
-  // Deposit targets of one particle: up to 8 (cell index, weight) pairs, weights summing to 1
-  // over fluid cells. Returns the number of targets (0: every candidate cell is solid).
-  int targets(const double* p, bool trilinear, std::size_t cells[8], double wts[8]) const {
+  // Deposit targets of one particle: up to 8 (cell index, weight) pairs over fluid cells, the
+  // weights to be divided by wsum (so that they sum to 1; the division is left to the caller,
+  // one per target: a separate normalisation loop here is vectorised into a wide store that the
+  // next loads cannot forward from), and the target cells' volumes [m^3]. Returns the number of
+  // targets (0: every candidate cell is solid).
+  int targets(const double* p, bool trilinear, std::size_t cells[8], double wts[8],
+              double vols[8], double& wsum) const {
+    wsum = 1.0;
     int c[3];
     locate(p, c);
     if (!trilinear) {
       const std::size_t h = lin(c[0], c[1], c[2]);
-      if (!solid[h]) {
+      if (!solid[h]) [[likely]] {
         cells[0] = h;
         wts[0] = 1.0;
+        vols[0] = volume(c[0], c[1], c[2]);
         return 1;
       }
       // Host cell solid: fall through to the fluid cells among the 8 nearest centres.
@@ -366,6 +410,7 @@ class Mesh {
     int m = 0;
     double sum = 0.0;
     std::size_t first_fluid = SIZE_MAX;  // a zero-weight fluid neighbour, in the fixed loop order
+    double first_vol = 0.0;
     for (int qz = 0; qz < 2; ++qz)
       for (int qy = 0; qy < 2; ++qy)
         for (int qx = 0; qx < 2; ++qx) {
@@ -373,10 +418,15 @@ class Mesh {
                              (qz ? s[2].t : 1.0 - s[2].t);
           const std::size_t h = lin(idx[0][qx], idx[1][qy], idx[2][qz]);
           if (solid[h]) continue;
-          if (first_fluid == SIZE_MAX) first_fluid = h;
+          const double vol = volume(idx[0][qx], idx[1][qy], idx[2][qz]);
+          if (first_fluid == SIZE_MAX) {
+            first_fluid = h;
+            first_vol = vol;
+          }
           if (wgt == 0.0) continue;
           cells[m] = h;
           wts[m] = wgt;
+          vols[m] = vol;
           sum += wgt;
           ++m;
         }
@@ -385,16 +435,20 @@ class Mesh {
       // reaction goes to the first fluid cell among the 8 nearest centres
       cells[0] = first_fluid;
       wts[0] = 1.0;
+      vols[0] = first_vol;
       return 1;
     }
-    for (int q = 0; q < m; ++q) wts[q] /= sum;
+    wsum = sum;
     return m;
   }
 };
 
-// Below this many particles the kernels run on one thread: the work (< ~0.1 ms) is smaller than
-// the cost of waking a team on a loaded machine. Results do not depend on it (see deposit).
+// Below this many particles the exchange runs on one thread: the work (< ~0.2 ms) is smaller than
+// the cost of waking a team on a loaded machine. Results do not depend on it (particles are
+// independent). The deposit always runs on one thread (see there).
 inline constexpr std::size_t kParallelMin = 8192;
+// Particles per block of the exchange: the block's stencil arrays (~15 kB) stay in L1.
+inline constexpr std::size_t kBlock = 64;
 
 // Particle-side results of one exchange.
 struct ExchangeOut {
@@ -404,33 +458,282 @@ struct ExchangeOut {
   double* grad = nullptr;      // (N,3,3) [1/s] velocity gradient (may be null)
 };
 
-// Interpolate and evaluate the drag law for N particles (OpenMP, static schedule: each
-// particle is independent, so the result does not depend on the thread count).
-inline void exchange(const Mesh& mesh, const View3& u, const View3& v, const View3& w,
-                     std::size_t n, const double* pos, const double* vel, const double* diam,
-                     double rho_f, double mu, DragLaw law, ExchangeOut out) {
-  const bool grad = out.grad != nullptr;
-#pragma omp parallel for schedule(static) if (n >= kParallelMin)
-  for (std::ptrdiff_t q = 0; q < static_cast<std::ptrdiff_t>(n); ++q) {
-    Sample s{};
-    mesh.sample(u, v, w, pos + 3 * q, grad, s);
-    const double rx = s.u[0] - vel[3 * q], ry = s.u[1] - vel[3 * q + 1],
-                 rz = s.u[2] - vel[3 * q + 2];
-    const double d = diam[q];
-    // Re_p = rho_f |u_f - u_p| d / mu (DESIGN section 5), computed once, used by the law.
-    const double re = rho_f * std::sqrt(rx * rx + ry * ry + rz * rz) * d / mu;
-    // F = 3 pi mu d (u_f - u_p) f(Re_p) (paper eq. 3 times the law's correction).
-    const double k = 3.0 * std::numbers::pi * mu * d * drag_factor(law, re);
-    out.force[3 * q] = k * rx;
-    out.force[3 * q + 1] = k * ry;
-    out.force[3 * q + 2] = k * rz;
-    out.re[q] = re;
-    if (out.fluid_u)
-      for (int a = 0; a < 3; ++a) out.fluid_u[3 * q + a] = s.u[a];
-    if (grad)
-      for (int a = 0; a < 3; ++a)
-        for (int b = 0; b < 3; ++b) out.grad[9 * q + 3 * a + b] = s.g[a][b];
+// The 1-D stencils of one axis for the particles of a block (structure of arrays, so that each
+// pass below is a short loop of independent iterations: the out-of-order core overlaps the
+// dependent loads table -> faces -> centres of many particles, and the compiler can vectorise).
+// Face lattice: nodes fi, fi + 1 with weights fw0, fw1, derivative weights -fd, +fd. Centre
+// lattice: nodes ci0, ci1 already resolved to interior indices, the ghost factor (wall mirror
+// -1) folded into the weights cw0, cw1 and derivative weights cd0, cd1.
+struct AxisBlock {
+  alignas(64) int fi[kBlock];
+  alignas(64) int ci0[kBlock];
+  alignas(64) int ci1[kBlock];
+  alignas(64) double fw0[kBlock];
+  alignas(64) double fw1[kBlock];
+  alignas(64) double fd[kBlock];
+  alignas(64) double cw0[kBlock];
+  alignas(64) double cw1[kBlock];
+  alignas(64) double cd0[kBlock];
+  alignas(64) double cd1[kBlock];
+};
+
+// Stencils of axis `a` for nb particles at pos (stride 3): the face lattice (nodes c, c + 1 of
+// the host cell c) and the centre lattice (same arithmetic as centre_stencil / resolve_centre,
+// which the deposit uses), in selects. `exact`: the table needs
+// one comparison only (AxisLocator::exact1; the loop then vectorises).
+template <bool exact, bool grad>
+inline void axis_block_t(const AxisLocator& A, const double* pos, std::size_t nb, AxisBlock& B) {
+  const double* xf = A.xf.data();
+  const double* xc = A.xc.data();
+  const double* inv_w = A.inv_w.data();
+  const double* inv_cd = A.inv_cd.data();
+  const int* table = A.table.data();
+  const double x0 = A.x0, inv_bin = A.inv_bin, smax = A.smax;
+  const int nm1 = A.n - 1, n = A.n;
+  const int lo_idx = A.lo_idx, hi_idx = A.hi_idx;
+  const double lo_g = A.lo_g, hi_g = A.hi_g;
+  for (std::size_t b = 0; b < nb; ++b) {
+    const double x = pos[3 * b];
+    int c;
+    if constexpr (exact) {  // AxisLocator::cell_fast, spelled out on local copies
+      double sb = (x - x0) * inv_bin;
+      sb = sb > 0.0 ? sb : 0.0;
+      sb = sb < smax ? sb : smax;
+      c = table[static_cast<int>(sb)];
+      c += static_cast<int>(x >= xf[c + 1]) & static_cast<int>(c < nm1);
+    } else {
+      c = A.cell(x);
+    }
+    // face lattice
+    double inv = inv_w[c];
+    double t = (x - xf[c]) * inv;
+    clamp_unit(t, inv);
+    B.fi[b] = c;
+    B.fw0[b] = 1.0 - t;
+    B.fw1[b] = t;
+    if constexpr (grad) B.fd[b] = inv;
+    // centre lattice: the centre below x (xc[c+1] is the centre of cell c)
+    const int i0 = c - static_cast<int>(x < xc[c + 1]);
+    double invc = inv_cd[i0 + 1];
+    double tc = (x - xc[i0 + 1]) * invc;
+    clamp_unit(tc, invc);
+    const int i1 = i0 + 1;
+    const bool below = i0 < 0, above = i1 >= n;
+    const double g0 = below ? lo_g : 1.0, g1 = above ? hi_g : 1.0;
+    B.ci0[b] = below ? lo_idx : i0;
+    B.ci1[b] = above ? hi_idx : i1;
+    B.cw0[b] = g0 * (1.0 - tc);
+    B.cw1[b] = g1 * tc;
+    if constexpr (grad) {  // derivative weights: only for the gradient
+      B.cd0[b] = -g0 * invc;
+      B.cd1[b] = g1 * invc;
+    }
   }
+}
+
+// The same stencils on a uniform axis (AxisLocator::uniform): the cell and the weights by
+// arithmetic on s = (x - x0)/h alone, no table and no face loads. Points within round-off of a
+// face may get the neighbouring cell; the interpolant is continuous there, so the value differs
+// by round-off only (the deposit and locate() keep the exact face test).
+template <bool grad>
+inline void axis_block_uniform(const AxisLocator& A, const double* pos, std::size_t nb,
+                               AxisBlock& B) {
+  const double x0 = A.x0, ih = A.inv_h, sn = static_cast<double>(A.n);
+  const int nm1 = A.n - 1, n = A.n;
+  const int lo_idx = A.lo_idx, hi_idx = A.hi_idx;
+  const double lo_g = A.lo_g, hi_g = A.hi_g;
+  for (std::size_t b = 0; b < nb; ++b) {
+    const double x = pos[3 * b];
+    // s clamped to [-1, n + 1]: beyond that every weight is clamped anyway, and s + 1 >= 0 makes
+    // the truncating int conversion a floor (std::floor would stop the vectoriser). NaN -> -1.
+    double s = (x - x0) * ih;
+    s = s > -1.0 ? s : -1.0;
+    s = s < sn + 1.0 ? s : sn + 1.0;
+    int c = static_cast<int>(s + 1.0) - 1;
+    c = c < 0 ? 0 : c;
+    c = c > nm1 ? nm1 : c;
+    // the weight is clamped to [0, 1] (round-off at a face, or a point outside the box); the
+    // derivative is 0 only outside the face lattice [0, n]
+    double t = s - static_cast<double>(c);
+    t = t < 0.0 ? 0.0 : t;
+    t = t > 1.0 ? 1.0 : t;
+    const double inv = (s < 0.0) | (s > sn) ? 0.0 : ih;
+    B.fi[b] = c;
+    B.fw0[b] = 1.0 - t;
+    B.fw1[b] = t;
+    if constexpr (grad) B.fd[b] = inv;
+    const double sc = s - 0.5;  // centre-lattice coordinate: node i at s = i + 1/2
+    int i0 = static_cast<int>(sc + 1.0) - 1;
+    i0 = i0 < -1 ? -1 : i0;
+    i0 = i0 > nm1 ? nm1 : i0;
+    double tc = sc - static_cast<double>(i0);
+    tc = tc < 0.0 ? 0.0 : tc;
+    tc = tc > 1.0 ? 1.0 : tc;
+    const double invc = (sc < -1.0) | (sc > sn) ? 0.0 : ih;
+    const int i1 = i0 + 1;
+    const bool below = i0 < 0, above = i1 >= n;
+    const double g0 = below ? lo_g : 1.0, g1 = above ? hi_g : 1.0;
+    B.ci0[b] = below ? lo_idx : i0;
+    B.ci1[b] = above ? hi_idx : i1;
+    B.cw0[b] = g0 * (1.0 - tc);
+    B.cw1[b] = g1 * tc;
+    if constexpr (grad) {  // derivative weights: only for the gradient
+      B.cd0[b] = -g0 * invc;
+      B.cd1[b] = g1 * invc;
+    }
+  }
+}
+
+template <bool grad>
+inline void axis_block(const AxisLocator& A, const double* pos, std::size_t nb, AxisBlock& B) {
+  if (A.uniform) axis_block_uniform<grad>(A, pos, nb, B);
+  else if (A.exact1) axis_block_t<true, grad>(A, pos, nb, B);
+  else axis_block_t<false, grad>(A, pos, nb, B);
+}
+
+// Trilinear value (and, if grad, the three derivatives: exact derivatives of the same
+// interpolant) of the staggered component `comp` (0 = u on x-faces, 1 = v, 2 = w) for the nb
+// particles of a block. The summation order is fixed (z outer, y inner), so every particle gets
+// the same bits whatever the block, thread or vector lane.
+template <int comp, bool grad>
+inline void interp_block(const View3& f, const AxisBlock S[3], std::size_t nb, double* val,
+                         double* g /* (nb, 3, 3) rows of this component, or unused */) {
+  const double* data = f.data;
+  const std::ptrdiff_t sk = f.sk, sj = f.sj, si = f.si;
+  const AxisBlock& X = S[0];
+  const AxisBlock& Y = S[1];
+  const AxisBlock& Z = S[2];
+  for (std::size_t b = 0; b < nb; ++b) {
+    // nodes, weights and derivative weights per axis: face lattice along comp, centres across
+    std::ptrdiff_t ix0, ix1, iy0, iy1, iz0, iz1;
+    double wx0, wx1, wy0, wy1, wz0, wz1, dx0, dx1, dy0, dy1, dz0, dz1;
+    if constexpr (comp == 0) {
+      ix0 = X.fi[b]; ix1 = ix0 + 1; wx0 = X.fw0[b]; wx1 = X.fw1[b]; dx0 = -X.fd[b]; dx1 = X.fd[b];
+    } else {
+      ix0 = X.ci0[b]; ix1 = X.ci1[b]; wx0 = X.cw0[b]; wx1 = X.cw1[b]; dx0 = X.cd0[b]; dx1 = X.cd1[b];
+    }
+    if constexpr (comp == 1) {
+      iy0 = Y.fi[b]; iy1 = iy0 + 1; wy0 = Y.fw0[b]; wy1 = Y.fw1[b]; dy0 = -Y.fd[b]; dy1 = Y.fd[b];
+    } else {
+      iy0 = Y.ci0[b]; iy1 = Y.ci1[b]; wy0 = Y.cw0[b]; wy1 = Y.cw1[b]; dy0 = Y.cd0[b]; dy1 = Y.cd1[b];
+    }
+    if constexpr (comp == 2) {
+      iz0 = Z.fi[b]; iz1 = iz0 + 1; wz0 = Z.fw0[b]; wz1 = Z.fw1[b]; dz0 = -Z.fd[b]; dz1 = Z.fd[b];
+    } else {
+      iz0 = Z.ci0[b]; iz1 = Z.ci1[b]; wz0 = Z.cw0[b]; wz1 = Z.cw1[b]; dz0 = Z.cd0[b]; dz1 = Z.cd1[b];
+    }
+    const std::ptrdiff_t o0 = ix0 * si, o1 = ix1 * si;
+    const double* r00 = data + iz0 * sk + iy0 * sj;  // rows (qz, qy)
+    const double* r01 = data + iz0 * sk + iy1 * sj;
+    const double* r10 = data + iz1 * sk + iy0 * sj;
+    const double* r11 = data + iz1 * sk + iy1 * sj;
+    const double a000 = r00[o0], a001 = r00[o1], a010 = r01[o0], a011 = r01[o1];
+    const double a100 = r10[o0], a101 = r10[o1], a110 = r11[o0], a111 = r11[o1];
+    // linear in x along each row
+    const double l00 = wx0 * a000 + wx1 * a001, l01 = wx0 * a010 + wx1 * a011;
+    const double l10 = wx0 * a100 + wx1 * a101, l11 = wx0 * a110 + wx1 * a111;
+    double v = wy0 * wz0 * l00;
+    v += wy1 * wz0 * l01;
+    v += wy0 * wz1 * l10;
+    v += wy1 * wz1 * l11;
+    val[b] = v;
+    if constexpr (grad) {
+      double gx = wy0 * wz0 * (dx0 * a000 + dx1 * a001);
+      gx += wy1 * wz0 * (dx0 * a010 + dx1 * a011);
+      gx += wy0 * wz1 * (dx0 * a100 + dx1 * a101);
+      gx += wy1 * wz1 * (dx0 * a110 + dx1 * a111);
+      double gy = dy0 * wz0 * l00;
+      gy += dy1 * wz0 * l01;
+      gy += dy0 * wz1 * l10;
+      gy += dy1 * wz1 * l11;
+      double gz = wy0 * dz0 * l00;
+      gz += wy1 * dz0 * l01;
+      gz += wy0 * dz1 * l10;
+      gz += wy1 * dz1 * l11;
+      g[9 * b + 3 * comp] = gx;
+      g[9 * b + 3 * comp + 1] = gy;
+      g[9 * b + 3 * comp + 2] = gz;
+    }
+  }
+}
+
+// One block [q0, q1) of the exchange: stencils per axis, the three components, then Re_p, the
+// drag law and the force in one loop without calls or branches (vectorised). Returns the number
+// of particles with a non-finite force.
+template <DragLaw law, bool grad>
+inline std::size_t exchange_block(const Mesh& mesh, const View3& u, const View3& v,
+                                  const View3& w, std::size_t q0, std::size_t q1,
+                                  const double* pos, const double* vel, const double* diam,
+                                  double rho_f, double mu, const ExchangeOut& out) {
+  AxisBlock S[3];
+  alignas(64) double uf[3][kBlock];
+  const std::size_t nb = q1 - q0;
+  for (int a = 0; a < 3; ++a) axis_block<grad>(mesh.ax[a], pos + 3 * q0 + a, nb, S[a]);
+  double* g = grad ? out.grad + 9 * q0 : nullptr;
+  interp_block<0, grad>(u, S, nb, uf[0], g);
+  interp_block<1, grad>(v, S, nb, uf[1], g);
+  interp_block<2, grad>(w, S, nb, uf[2], g);
+  const double* vp = vel + 3 * q0;
+  const double* d = diam + q0;
+  double* f = out.force + 3 * q0;
+  double* reo = out.re + q0;
+  const double kmu = 3.0 * std::numbers::pi * mu;
+  std::size_t bad = 0;
+  for (std::size_t b = 0; b < nb; ++b) {
+    const double rx = uf[0][b] - vp[3 * b], ry = uf[1][b] - vp[3 * b + 1],
+                 rz = uf[2][b] - vp[3 * b + 2];
+    // Re_p = rho_f |u_f - u_p| d / mu (DESIGN section 5), computed once, used by the law.
+    const double re = rho_f * std::sqrt(rx * rx + ry * ry + rz * rz) * d[b] / mu;
+    // F = 3 pi mu d (u_f - u_p) f(Re_p) (paper eq. 3 times the law's correction).
+    const double k = kmu * d[b] * drag_factor_t<law>(re);
+    const double fx = k * rx, fy = k * ry, fz = k * rz;
+    f[3 * b] = fx;
+    f[3 * b + 1] = fy;
+    f[3 * b + 2] = fz;
+    reo[b] = re;
+    // |x| <= DBL_MAX is false for NaN and inf
+    constexpr double big = 1.7976931348623157e308;
+    bad += static_cast<std::size_t>(!(std::fabs(fx) <= big) | !(std::fabs(fy) <= big) |
+                                    !(std::fabs(fz) <= big));
+  }
+  if (out.fluid_u) {
+    double* o = out.fluid_u + 3 * q0;
+    for (std::size_t b = 0; b < nb; ++b) {
+      o[3 * b] = uf[0][b];
+      o[3 * b + 1] = uf[1][b];
+      o[3 * b + 2] = uf[2][b];
+    }
+  }
+  return bad;
+}
+
+template <DragLaw law, bool grad>
+inline std::size_t exchange_t(const Mesh& mesh, const View3& u, const View3& v, const View3& w,
+                              std::size_t n, const double* pos, const double* vel,
+                              const double* diam, double rho_f, double mu, const ExchangeOut& out) {
+  const std::ptrdiff_t nblocks = static_cast<std::ptrdiff_t>((n + kBlock - 1) / kBlock);
+  std::size_t bad = 0;
+#pragma omp parallel for schedule(static) reduction(+ : bad) if (n >= kParallelMin)
+  for (std::ptrdiff_t ib = 0; ib < nblocks; ++ib) {
+    const std::size_t q0 = static_cast<std::size_t>(ib) * kBlock;
+    const std::size_t q1 = std::min(n, q0 + kBlock);
+    bad += exchange_block<law, grad>(mesh, u, v, w, q0, q1, pos, vel, diam, rho_f, mu, out);
+  }
+  return bad;
+}
+
+// Interpolate and evaluate the drag law for N particles (OpenMP, static schedule over blocks:
+// each particle is independent, so the result does not depend on the thread count). Returns the
+// number of particles whose force is not finite (the driver stops the run on any).
+inline std::size_t exchange(const Mesh& mesh, const View3& u, const View3& v, const View3& w,
+                            std::size_t n, const double* pos, const double* vel, const double* diam,
+                            double rho_f, double mu, DragLaw law, ExchangeOut out) {
+  const bool grad = out.grad != nullptr;
+  if (law == DragLaw::stokes)
+    return grad ? exchange_t<DragLaw::stokes, true>(mesh, u, v, w, n, pos, vel, diam, rho_f, mu, out)
+                : exchange_t<DragLaw::stokes, false>(mesh, u, v, w, n, pos, vel, diam, rho_f, mu, out);
+  return grad ? exchange_t<DragLaw::schiller_naumann, true>(mesh, u, v, w, n, pos, vel, diam, rho_f, mu, out)
+              : exchange_t<DragLaw::schiller_naumann, false>(mesh, u, v, w, n, pos, vel, diam, rho_f, mu, out);
 }
 
 // Result of a deposit: what could not be put into a fluid cell (never silent).
@@ -442,17 +745,18 @@ struct DepositStats {
   double deposited[3] = {0.0, 0.0, 0.0};
 };
 
-// Scratch memory of the deposit, kept between exchanges (no allocation per step once grown).
+// Scratch memory of the deposit, kept between exchanges (no allocation per step once grown);
+// per particle of one block of kBlock particles.
 struct DepositScratch {
   std::vector<std::uint32_t> cells;  // 8 per particle: target cell (C-order linear index)
-  std::vector<double> wts;           // 8 per particle: weight, summing to 1 over the targets
+  std::vector<double> coef;          // 8 per particle: -s w / (V_c rho_f) [1/kg] of the target
   std::vector<std::uint8_t> cnt;     // number of targets per particle (0: all solid)
   std::vector<double> dep;           // 3 per particle: f V_c rho_f added for it [N]
   std::vector<std::uint32_t> touched;  // cells written since the last clear (with repeats)
   void reserve(std::size_t n) {
     if (cnt.size() < n) {
       cells.resize(8 * n);
-      wts.resize(8 * n);
+      coef.resize(8 * n);
       cnt.resize(n);
       dep.resize(3 * n);
     }
@@ -470,76 +774,155 @@ inline void clear_touched(double* bf, DepositScratch& scr) {
   scr.touched.clear();
 }
 
+// Targets of particle q and its contribution: writes cells/coef (the factor c = -s w/(V rho_f)
+// of paper eq. 4 per target) and returns the count; d[3] = sum_m (c_m F) V_m rho_f, the force the
+// added body force exerts on the gas, evaluated exactly as it is added.
+inline int deposit_one(const Mesh& mesh, const double* p, const double* F, double sc, double rho_f,
+                       bool trilinear, std::uint32_t* cells, double* coef, double d[3]) {
+  const double inv_rho = 1.0 / rho_f;
+  if (!trilinear) {  // the paper's deposit, host cell fluid: the common case, inline
+    const int i = mesh.ax[0].cell(p[0]), j = mesh.ax[1].cell(p[1]), k = mesh.ax[2].cell(p[2]);
+    const std::size_t h = mesh.lin(i, j, k);
+    if (!mesh.solid[h]) [[likely]] {
+      const double vol = mesh.volume(i, j, k);
+      const double c = -sc * 1.0 * inv_rho / vol;  // weight 1, as in the general path below
+      cells[0] = static_cast<std::uint32_t>(h);
+      coef[0] = c;
+      for (int a = 0; a < 3; ++a) d[a] = 0.0 + (c * F[a]) * vol * rho_f;
+      return 1;
+    }
+  }
+  std::size_t c8[8];
+  double w8[8], v8[8], wsum;
+  const int m = mesh.targets(p, trilinear, c8, w8, v8, wsum);
+  d[0] = d[1] = d[2] = 0.0;
+  for (int r = 0; r < m; ++r) {
+    cells[r] = static_cast<std::uint32_t>(c8[r]);
+    // f = -F w / (V_c rho_f) (paper eq. 4, with the deposit weight w and the time fraction s).
+    const double c = -sc * (w8[r] / wsum) * inv_rho / v8[r];
+    coef[r] = c;
+    for (int a = 0; a < 3; ++a) d[a] += (c * F[a]) * v8[r] * rho_f;
+  }
+  return m;
+}
+
+// Host cells of nb particles for the "cell" deposit (every axis exact1): linear cell index h,
+// coefficient c = -s 1 / (V_c rho_f) and volume V_c as deposit_one's inline case computes them
+// (the caller checks the solid mask: a byte gather would stop the vectoriser). One loop without
+// calls: vectorised.
+template <bool scaled>
+inline void cell_block_t(const Mesh& mesh, const double* pos, const double* scale, std::size_t nb,
+                         double inv_rho, std::uint32_t* hb, double* cb, double* vb) {
+  const AxisLocator &X = mesh.ax[0], &Y = mesh.ax[1], &Z = mesh.ax[2];
+  const double *xf = X.xf.data(), *yf = Y.xf.data(), *zf = Z.xf.data();
+  const double *wx = X.w.data(), *wy = Y.w.data(), *wz = Z.w.data();
+  const int *tx = X.table.data(), *ty = Y.table.data(), *tz = Z.table.data();
+  const std::uint32_t nx = static_cast<std::uint32_t>(mesh.nx), ny = static_cast<std::uint32_t>(mesh.ny);
+  const double x0[3] = {X.x0, Y.x0, Z.x0}, ib[3] = {X.inv_bin, Y.inv_bin, Z.inv_bin},
+               sm[3] = {X.smax, Y.smax, Z.smax};
+  const int nm[3] = {X.n - 1, Y.n - 1, Z.n - 1};
+  auto cell = [&](int a, const int* table, const double* f, double x) {
+    double s = (x - x0[a]) * ib[a];
+    s = s > 0.0 ? s : 0.0;
+    s = s < sm[a] ? s : sm[a];
+    int c = table[static_cast<int>(s)];
+    c += static_cast<int>(x >= f[c + 1]) & static_cast<int>(c < nm[a]);
+    return c;
+  };
+  for (std::size_t b = 0; b < nb; ++b) {
+    const int i = cell(0, tx, xf, pos[3 * b]), j = cell(1, ty, yf, pos[3 * b + 1]),
+              k = cell(2, tz, zf, pos[3 * b + 2]);
+    const std::uint32_t h = static_cast<std::uint32_t>(i) +
+                            nx * (static_cast<std::uint32_t>(j) + ny * static_cast<std::uint32_t>(k));
+    const double vol = wx[i] * wy[j] * wz[k];
+    double sc = 1.0;
+    if constexpr (scaled) sc = scale[b];
+    hb[b] = h;
+    vb[b] = vol;
+    cb[b] = -sc * 1.0 * inv_rho / vol;
+  }
+}
+
+inline void cell_block(const Mesh& mesh, const double* pos, const double* scale, std::size_t nb,
+                       double inv_rho, std::uint32_t* hb, double* cb, double* vb) {
+  if (scale) cell_block_t<true>(mesh, pos, scale, nb, inv_rho, hb, cb, vb);
+  else cell_block_t<false>(mesh, pos, scale, nb, inv_rho, hb, cb, vb);
+}
+
 // Add the reaction -F_p * scale_p / (V_c rho_f) [m/s^2] of N particles into the cell-centred
 // body-force array bf (nz, ny, nx, 3), C-contiguous. scale_p [-] is the fraction of the CFD
 // step over which the force acted (1 for a particle present for the whole step; null = 1).
 //
-// Determinism: the array is split into slabs of z-planes, one per thread; every thread scans
-// all particles in their index order and adds only into its own slab, so each cell receives
-// its contributions in particle order whatever the thread count (bit-identical results).
+// One thread, in blocks of kBlock particles: first the targets of the block (the "cell" deposit's
+// host cells in one vectorised pass), prefetching the body-force entries they will update so that
+// the cache misses of a scattered stream overlap, then the additions in particle-index order.
+// Every cell therefore receives its contributions in index order: the same bits for any thread
+// count. (A threaded version, z-slabs per thread each scanning all particles, cost more than it
+// saved: ~10 ns per particle serial against one PISO step of >= 0.1 s; on the shared 2-vCPU
+// machine its barriers made it 3-10x slower, benchmarks/coupling/results_exchange.md.)
 inline DepositStats deposit(const Mesh& mesh, std::size_t n, const double* pos, const double* force,
                             const double* scale, double rho_f, bool trilinear, double* bf,
                             DepositScratch& scr) {
   DepositStats st;
-  scr.reserve(n);
+  scr.reserve(kBlock);
   std::uint32_t* cells = scr.cells.data();
-  double* wts = scr.wts.data();
+  double* coef = scr.coef.data();
   std::uint8_t* cnt = scr.cnt.data();
-  // Targets once per particle (parallel, independent), and what each particle adds:
-  // sum_m (-s w_m F / (V_m rho_f)) V_m rho_f, evaluated as the kernel below adds it.
   double* dep = scr.dep.data();
-  const double inv_rho0 = 1.0 / rho_f;
-  const double* vol0 = mesh.vol.data();
-#pragma omp parallel for schedule(static) if (n >= kParallelMin)
-  for (std::ptrdiff_t q = 0; q < static_cast<std::ptrdiff_t>(n); ++q) {
-    std::size_t c8[8];
-    const int m = mesh.targets(pos + 3 * q, trilinear, c8, &wts[8 * q]);
-    const double sc = scale ? scale[q] : 1.0;
-    double d[3] = {0.0, 0.0, 0.0};
-    for (int r = 0; r < m; ++r) {
-      cells[8 * q + r] = static_cast<std::uint32_t>(c8[r]);
-      const double c = -sc * wts[8 * q + r] * inv_rho0 / vol0[c8[r]];
-      for (int a = 0; a < 3; ++a) d[a] += (c * force[3 * q + a]) * vol0[c8[r]] * rho_f;
+  scr.touched.reserve(scr.touched.size() + (trilinear ? 8 : 1) * n);
+  const bool fast_cell = !trilinear && mesh.ax[0].exact1 && mesh.ax[1].exact1 && mesh.ax[2].exact1;
+  const std::uint8_t* solid = mesh.solid.data();
+  for (std::size_t q0 = 0; q0 < n; q0 += kBlock) {
+    const std::size_t q1 = std::min(n, q0 + kBlock);
+    if (fast_cell) {
+      // host cells in one pass (deposit_one's inline arithmetic, so the same bits), then the
+      // rare particles whose host cell is solid by the general path
+      alignas(64) std::uint32_t hb[kBlock];
+      alignas(64) double cb[kBlock], vb[kBlock];
+      cell_block(mesh, pos + 3 * q0, scale ? scale + q0 : nullptr, q1 - q0, 1.0 / rho_f, hb, cb, vb);
+      for (std::size_t q = q0; q < q1; ++q) {
+        const std::size_t b = q - q0;
+        if (solid[hb[b]]) [[unlikely]] {
+          const double sc = scale ? scale[q] : 1.0;
+          cnt[b] = static_cast<std::uint8_t>(deposit_one(mesh, pos + 3 * q, force + 3 * q, sc, rho_f,
+                                                         false, cells + 8 * b, coef + 8 * b, dep + 3 * b));
+        } else {
+          cells[8 * b] = hb[b];
+          coef[8 * b] = cb[b];
+          for (int a = 0; a < 3; ++a) dep[3 * b + a] = 0.0 + (cb[b] * force[3 * q + a]) * vb[b] * rho_f;
+          cnt[b] = 1;
+        }
+        for (int r = 0; r < cnt[b]; ++r)
+          __builtin_prefetch(bf + 3 * static_cast<std::size_t>(cells[8 * b + r]), 1);
+      }
+    } else {
+      for (std::size_t q = q0; q < q1; ++q) {
+        const double sc = scale ? scale[q] : 1.0;
+        const std::size_t b = q - q0;
+        cnt[b] = static_cast<std::uint8_t>(deposit_one(mesh, pos + 3 * q, force + 3 * q, sc, rho_f,
+                                                       trilinear, cells + 8 * b, coef + 8 * b, dep + 3 * b));
+        for (int r = 0; r < cnt[b]; ++r)
+          __builtin_prefetch(bf + 3 * static_cast<std::size_t>(cells[8 * b + r]), 1);
+      }
     }
-    for (int a = 0; a < 3; ++a) dep[3 * q + a] = d[a];
-    cnt[q] = static_cast<std::uint8_t>(m);
-  }
-  for (std::size_t q = 0; q < n; ++q) {
-    for (int a = 0; a < 3; ++a) st.deposited[a] += dep[3 * q + a];
-    for (int r = 0; r < cnt[q]; ++r) scr.touched.push_back(cells[8 * q + r]);
-  }
-  const std::size_t plane = static_cast<std::size_t>(mesh.nx) * mesh.ny;
-  const double inv_rho = 1.0 / rho_f;
-  const double* vol = mesh.vol.data();
-#pragma omp parallel if (n >= kParallelMin)
-  {
-#ifdef _OPENMP
-    const int nt = omp_get_num_threads(), tid = omp_get_thread_num();
-#else
-    const int nt = 1, tid = 0;
-#endif
-    const std::size_t k0 = static_cast<std::size_t>(mesh.nz) * tid / nt,
-                      k1 = static_cast<std::size_t>(mesh.nz) * (tid + 1) / nt;
-    const std::size_t lo = k0 * plane, hi = k1 * plane;
-    for (std::size_t q = 0; q < n; ++q) {
-      const double sc = scale ? scale[q] : 1.0;
-      for (int m = 0; m < cnt[q]; ++m) {
-        const std::size_t h = cells[8 * q + m];
-        if (h < lo || h >= hi) continue;
-        // f = -F w / (V_c rho_f) (paper eq. 4, with the deposit weight w).
-        const double c = -sc * wts[8 * q + m] * inv_rho / vol[h];
+    for (std::size_t q = q0; q < q1; ++q) {
+      const std::size_t b = q - q0;
+      for (int r = 0; r < cnt[b]; ++r) {
+        const std::size_t h = cells[8 * b + r];
+        const double c = coef[8 * b + r];
         bf[3 * h] += c * force[3 * q];
         bf[3 * h + 1] += c * force[3 * q + 1];
         bf[3 * h + 2] += c * force[3 * q + 2];
+        scr.touched.push_back(cells[8 * b + r]);
+      }
+      for (int a = 0; a < 3; ++a) st.deposited[a] += dep[3 * b + a];
+      if (cnt[b] == 0) {
+        const double sc = scale ? scale[q] : 1.0;
+        ++st.solid_count;
+        for (int a = 0; a < 3; ++a) st.solid_impulse[a] += sc * force[3 * q + a];
       }
     }
   }
-  for (std::size_t q = 0; q < n; ++q)
-    if (cnt[q] == 0) {
-      const double sc = scale ? scale[q] : 1.0;
-      ++st.solid_count;
-      for (int a = 0; a < 3; ++a) st.solid_impulse[a] += sc * force[3 * q + a];
-    }
   return st;
 }
 

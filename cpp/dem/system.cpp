@@ -5,6 +5,7 @@
 #include <omp.h>
 
 #include <algorithm>
+#include <chrono>
 #include <cmath>
 #include <cstdio>
 #include <limits>
@@ -238,6 +239,19 @@ void CellGrid::visit(Vec3 lo, Vec3 hi, F&& f) const {
   rng(lo.x, hi.x, ox_, nx_ - 2, x0, x1);
   rng(lo.y, hi.y, oy_, ny_ - 2, y0, y1);
   rng(lo.z, hi.z, oz_, nz_, z0, z1);
+  if (x1 < x0 || y1 < y0 || z1 < z0) return;
+  const double span = double(x1 - x0 + 1) * double(y1 - y0 + 1) * double(z1 - z0 + 1);
+  if (span > double(ckey_.size())) {
+    // a query box wider than the occupied cells: scan those instead of hashing empty ones
+    // (the same cells, in the same key order)
+    for (std::size_t c = 0; c < ckey_.size(); ++c) {
+      const int64_t k = int64_t(ckey_[c]);
+      const int64_t ix = k % nx_, iy = (k / nx_) % ny_, iz = k / (nx_ * ny_);
+      if (ix < x0 || ix > x1 || iy < y0 || iy > y1 || iz < z0 || iz > z1) continue;
+      for (int32_t q = cstart_[c]; q < cstart_[c + 1]; ++q) f(order_[q]);
+    }
+    return;
+  }
   for (int64_t iz = z0; iz <= z1; ++iz)
     for (int64_t iy = y0; iy <= y1; ++iy)
       for (int64_t ix = x0; ix <= x1; ++ix) {
@@ -245,6 +259,83 @@ void CellGrid::visit(Vec3 lo, Vec3 hi, F&& f) const {
         if (c < 0) continue;
         for (int32_t k = cstart_[c]; k < cstart_[c + 1]; ++k) f(order_[k]);
       }
+}
+
+// ---------------------------------------------------------------------------------------
+// Sort and sweep
+void Sweep::build(const double* x, const double* y, const double* z, std::size_t n) {
+  s_.resize(n);
+  u_.resize(n);
+  w_.resize(n);
+  if (n == 0) {
+    order_.clear();
+    return;
+  }
+  double lo[3] = {x[0], y[0], z[0]}, hi[3] = {x[0], y[0], z[0]};
+  for (std::size_t i = 1; i < n; ++i) {
+    lo[0] = std::min(lo[0], x[i]); hi[0] = std::max(hi[0], x[i]);
+    lo[1] = std::min(lo[1], y[i]); hi[1] = std::max(hi[1], y[i]);
+    lo[2] = std::min(lo[2], z[i]); hi[2] = std::max(hi[2], z[i]);
+  }
+  int ax = 0;
+  for (int k = 1; k < 3; ++k)
+    if (hi[k] - lo[k] > hi[ax] - lo[ax]) ax = k;
+  const double* c[3] = {x, y, z};
+  const double* a = c[ax];
+  if (ax != axis_) order_.clear();  // another axis: the old order is no help
+  axis_ = ax;
+  // previous order as the starting permutation (indices >= n dropped, new ones appended)
+  seen_.assign(n, 0);
+  std::size_t m = 0;
+  for (std::size_t k = 0; k < order_.size(); ++k) {
+    const int32_t i = order_[k];
+    if (std::size_t(i) < n && !seen_[i]) { order_[m++] = i; seen_[i] = 1; }
+  }
+  order_.resize(m);
+  for (std::size_t i = 0; i < n; ++i)
+    if (!seen_[i]) order_.push_back(int32_t(i));
+  auto less = [&](int32_t p, int32_t q) { return a[p] < a[q] || (a[p] == a[q] && p < q); };
+  std::size_t moves = 0;
+  const std::size_t budget = 16 * n + 64;
+  bool sorted = true;
+  for (std::size_t k = 1; k < n && sorted; ++k) {
+    const int32_t cur = order_[k];
+    std::size_t b = k;
+    while (b > 0 && less(cur, order_[b - 1])) {
+      order_[b] = order_[b - 1];
+      --b;
+      if (++moves > budget) { sorted = false; break; }
+    }
+    order_[b] = cur;
+  }
+  if (!sorted) std::sort(order_.begin(), order_.end(), less);
+  const double* cu = c[(ax + 1) % 3];
+  const double* cw = c[(ax + 2) % 3];
+  for (std::size_t k = 0; k < n; ++k) {
+    const int32_t i = order_[k];
+    s_[k] = a[i];
+    u_[k] = cu[i];
+    w_[k] = cw[i];
+  }
+}
+
+template <class F>
+void Sweep::for_each_pair(double cut, F&& f) const {
+  const std::size_t n = s_.size();
+  for (std::size_t a = 0; a < n; ++a) {
+    const double sa = s_[a] + cut, ua = u_[a], wa = w_[a];
+    for (std::size_t b = a + 1; b < n && s_[b] < sa; ++b)
+      if (std::abs(u_[b] - ua) < cut && std::abs(w_[b] - wa) < cut) f(order_[a], order_[b]);
+  }
+}
+
+template <class F>
+void Sweep::visit(Vec3 lo, Vec3 hi, F&& f) const {
+  const double l[3] = {lo.x, lo.y, lo.z}, h[3] = {hi.x, hi.y, hi.z};
+  const int a = axis_, b = (axis_ + 1) % 3, c = (axis_ + 2) % 3;
+  std::size_t k = std::size_t(std::lower_bound(s_.begin(), s_.end(), l[a]) - s_.begin());
+  for (; k < s_.size() && s_[k] <= h[a]; ++k)
+    if (u_[k] >= l[b] && u_[k] <= h[b] && w_[k] >= l[c] && w_[k] <= h[c]) f(order_[k]);
 }
 
 // ---------------------------------------------------------------------------------------
@@ -524,32 +615,79 @@ void System::merge_thread_crossings() {
 }
 
 // ---------------------------------------------------------------------------------------
-// Insertion and removal (at interval boundaries, identical in both stepping modes)
+// Insertion and removal (identical in both stepping modes)
+int64_t System::wake_step(double t) const {
+  // the first step s with s h >= t (the test insert_pending applies: t <= time())
+  const double q = std::ceil(t / h_);
+  int64_t s = q > 0 ? int64_t(q) : 0;
+  while (s > 0 && double(s - 1) * h_ >= t) --s;
+  while (double(s) * h_ < t) ++s;
+  return s;
+}
+
+int64_t System::next_wake() const {
+  return pend_next_ < pend_.size() ? wake_step(pend_[pend_next_].t)
+                                   : std::numeric_limits<int64_t>::max();
+}
+
 void System::insert_pending() {
   const double t_now = time();
   std::size_t added = 0;
   while (pend_next_ < pend_.size() && pend_[pend_next_].t <= t_now) {
     const Pending& q = pend_[pend_next_++];
-    // Exact free flight under gravity from the event time to this interval boundary
-    // (< one flight step H): no contact or external force acts on a particle before it is
-    // in the system. The look-ahead of the next interval starts from this state.
+    // Exact free flight under gravity from the event time to now: < one contact step h when
+    // the particle was scheduled ahead (both modes insert at the entry step, see the file
+    // header), longer only where the multi-rate look-ahead has proved that the particle
+    // touches nothing on the way (System::pending_cut) or when it was scheduled late. No
+    // contact or external force acts on a particle before it is in the system.
     const double d = t_now - q.t;
     Vec3 x = q.pos + d * q.vel + (0.5 * d * d) * g_;
-    // The injector places spheres clear of the exact body; the sampled (trilinear) SDF can
-    // read a sphere near a bore rim as overlapping by up to the interpolation error. Such an
-    // overlap would be released as elastic energy (a spurious kick), so the sphere is moved
-    // out along the SDF normal to touching distance (a correction of the order of the
-    // interpolation error, counted in the stats).
-    for (const Wall& W : walls_) {
-      if (W.absorbing || W.lower_bound(x) >= q.radius) continue;
-      for (int it = 0; it < 4; ++it) {
-        Vec3 nw;
-        const double dist = W.distance(x, &nw);
-        if (dist >= q.radius) break;
-        x += (q.radius - dist + 1e-6 * q.radius) * nw;
-        if (it == 0) ++stats_.insertion_wall_fixes;
+    // Never insert overlapping: an overlap would be released as elastic energy (a spurious
+    // kick of order sqrt(k/m) delta, ~100 m/s for 1 um at real stiffness). Two causes remain
+    // possible at the entry step: (a) the sampled (trilinear) SDF can read a sphere placed
+    // clear of the exact body near a bore rim as overlapping by up to the interpolation error;
+    // (b) the injector tests overlaps against the *ballistic* paths of the recent particles,
+    // which a collision near the outlet can have changed (and it neglects gravity and the
+    // < h to the entry step: ~1e-8 m). The sphere is then moved out along the contact normal
+    // to touching distance (+1e-6 r), repeated until it is clear of every particle and wall
+    // (a correction of the size of the overlap, counted in the stats); if that does not
+    // converge the run stops (the outlet region is jammed).
+    bool fixed_wall = false, fixed_pp = false;
+    const std::size_t np = p_.size();
+    for (int pass = 0;; ++pass) {
+      bool moved = false;
+      for (const Wall& W : walls_) {
+        if (W.absorbing || W.lower_bound(x) >= q.radius) continue;
+        for (int it = 0; it < 4; ++it) {
+          Vec3 nw;
+          const double dist = W.distance(x, &nw);
+          if (dist >= q.radius) break;
+          x += (q.radius - dist + 1e-6 * q.radius) * nw;
+          fixed_wall = moved = true;
+        }
       }
+      if (pp_contacts_) {
+        for (std::size_t j = 0; j < np; ++j) {
+          const double dx = x.x - p_.px[j], dy = x.y - p_.py[j], dz = x.z - p_.pz[j];
+          const double c = q.radius + p_.rad[j];
+          const double d2 = dx * dx + dy * dy + dz * dz;
+          if (d2 >= c * c) continue;
+          const double dist = std::sqrt(d2);
+          const Vec3 n = dist > 0 ? (1.0 / dist) * Vec3{dx, dy, dz} : Vec3{-q.vel.x, -q.vel.y, -q.vel.z};
+          x += (c - dist + 1e-6 * q.radius) * ((1.0 / norm(n)) * n);
+          fixed_pp = moved = true;
+        }
+      }
+      if (!moved) break;
+      if (pass == 16)
+        throw SimulationError(
+            "insertion at step " + std::to_string(step_) + " (t = " + std::to_string(t_now) +
+            " s): the particle scheduled at t = " + std::to_string(q.t) +
+            " s overlaps the particles or walls around its entry point and cannot be moved clear "
+            "(the outlet region is jammed: reduce the powder mass flow or check the injector)");
     }
+    stats_.insertion_wall_fixes += fixed_wall;
+    stats_.insertion_particle_fixes += fixed_pp;
     const Vec3 v = q.vel + d * g_;
     const double mass = mats_[q.material].density * (4.0 / 3.0) * M_PI * q.radius * q.radius * q.radius;
     p_.push(next_id_++, x, v, {0, 0, 0}, q.radius, mass, q.material, slot_of(q.pos.z, true));
@@ -932,9 +1070,41 @@ void System::compute_forces(int64_t step_index) {
   }
 }
 
+namespace {
+// The free-flight update over [i0, i1) (System::free_flight): a separate function with restrict
+// pointers so that the compiler vectorises it (members masked by a select, not skipped).
+void free_flight_update(std::size_t i0, std::size_t i1, double H, double gx, double gy, double gz,
+                        const uint8_t* __restrict mem, const double* __restrict invm,
+                        const double* __restrict ex, const double* __restrict ey,
+                        const double* __restrict ez, double* __restrict px, double* __restrict py,
+                        double* __restrict pz, double* __restrict vx, double* __restrict vy,
+                        double* __restrict vz) {
+#pragma omp simd
+  for (std::size_t i = i0; i < i1; ++i) {
+    const double im = invm[i];
+    const double ax = gx + ex[i] * im, ay = gy + ey[i] * im, az = gz + ez[i] * im;
+    const double f = mem[i] ? 0.0 : H;  // members: x += 0, v += 0 (bit-identical no-op)
+    const double fh = 0.5 * f;
+    px[i] += f * (vx[i] + fh * ax);
+    py[i] += f * (vy[i] + fh * ay);
+    pz[i] += f * (vz[i] + fh * az);
+    vx[i] += f * ax;
+    vy[i] += f * ay;
+    vz[i] += f * az;
+  }
+}
+}  // namespace
+
 void System::free_flight(int64_t nsteps) {
   // One exact step over H for every particle outside the contact groups:
   // x += v H + a H^2/2, v += a H, a = g + F_ext/m constant over the interval.
+  // Two passes per thread block: (1) the plane-crossing test from the old state (rare hits
+  // recorded from the exact path, as before), (2) the update itself, branch-free over
+  // structure-of-arrays with restrict pointers so that it vectorises (members are masked by a
+  // select, not skipped). The contact accelerations a, b of a free particle are zero already:
+  // a particle with an open contact is always a group member (its pair is linked, gap < 0),
+  // and compute_forces zeroes a, b of every member before accumulating, so a particle leaving
+  // the groups carries the zero of its last force evaluation without an open contact.
   const std::size_t n = p_.size();
   const double H = double(nsteps) * h_;
   const double t0 = time();
@@ -942,41 +1112,152 @@ void System::free_flight(int64_t nsteps) {
   const int32_t np = int32_t(planes_.size());
   const int nt = n > 8192 ? omp_get_max_threads() : 1;
   if (int(tbuf_.size()) < nt) tbuf_.resize(nt);
-  const uint8_t* mem = is_member_.data();
-#pragma omp parallel num_threads(nt)
+  const uint8_t* __restrict mem = is_member_.data();
+  double* __restrict px = p_.px.data();
+  double* __restrict py = p_.py.data();
+  double* __restrict pz = p_.pz.data();
+  double* __restrict vx = p_.vx.data();
+  double* __restrict vy = p_.vy.data();
+  double* __restrict vz = p_.vz.data();
+  const double* __restrict ex = p_.ex.data();
+  const double* __restrict ey = p_.ey.data();
+  const double* __restrict ez = p_.ez.data();
+  const double* __restrict invm = p_.invm.data();
+  const double gx = g_.x, gy = g_.y, gz = g_.z, hH = 0.5 * H;
+#pragma omp parallel num_threads(nt) if (nt > 1)
   {
-    auto& buf = tbuf_[omp_get_thread_num()];
-#pragma omp for schedule(static)
-    for (std::size_t i = 0; i < n; ++i) {
-      if (mem[i]) continue;
-      const double im = p_.invm[i];
-      const double a0x = g_.x + p_.ex[i] * im, a0y = g_.y + p_.ey[i] * im, a0z = g_.z + p_.ez[i] * im;
-      const double v0x = p_.vx[i], v0y = p_.vy[i], v0z = p_.vz[i];
-      const double x0 = p_.px[i], y0 = p_.py[i], z0 = p_.pz[i];
-      p_.px[i] = x0 + H * (v0x + 0.5 * H * a0x);
-      p_.py[i] = y0 + H * (v0y + 0.5 * H * a0y);
-      const double z1 = z0 + H * (v0z + 0.5 * H * a0z);
-      p_.pz[i] = z1;
-      p_.vx[i] = v0x + H * a0x; p_.vy[i] = v0y + H * a0y; p_.vz[i] = v0z + H * a0z;
-      p_.ax[i] = p_.ay[i] = p_.az[i] = 0.0;
-      p_.bx[i] = p_.by[i] = p_.bz[i] = 0.0;
-      if (rec) {
+    const int t = omp_get_thread_num(), T = omp_get_num_threads();
+    const std::size_t i0 = n * t / T, i1 = n * (t + 1) / T;
+    if (rec) {
+      auto& buf = tbuf_[t];
+      for (std::size_t i = i0; i < i1; ++i) {
+        if (mem[i]) continue;
+        const double az = gz + ez[i] * invm[i];
+        const double z1 = pz[i] + H * (vz[i] + hH * az);
         const int32_t s = p_.slot[i];
         if ((s < np && z1 >= planes_[s]) || (s > 0 && z1 < planes_[s - 1])) {
+          const double im = invm[i];
+          const Vec3 a0{gx + ex[i] * im, gy + ey[i] * im, az};
           const int32_t sn = slot_of(z1, false);
-          record_crossings(buf, int32_t(i), s, sn, {x0, y0, z0}, {v0x, v0y, v0z}, {a0x, a0y, a0z}, t0, H);
+          record_crossings(buf, int32_t(i), s, sn, {px[i], py[i], pz[i]}, {vx[i], vy[i], vz[i]}, a0, t0, H);
           p_.slot[i] = sn;
         }
       }
     }
+    free_flight_update(i0, i1, H, gx, gy, gz, mem, invm, ex, ey, ez, px, py, pz, vx, vy, vz);
   }
   merge_thread_crossings();
 }
 
+double System::time_free_flight(int64_t repeats) {
+  // Benchmark hook: `repeats` calls of the free-flight kernel over one flight step on the
+  // current particles (all free), timed; the particle state, slots and crossing buffer are
+  // then restored bit for bit, so the system is unchanged. [s]
+  const Particles saved = p_;
+  const std::size_t ncross = crossings.size();
+  std::vector<uint8_t> mem_saved = is_member_;
+  is_member_.assign(p_.size(), 0);
+  const auto c0 = std::chrono::steady_clock::now();
+  for (int64_t k = 0; k < repeats; ++k) free_flight(nflight_);
+  const double dt = std::chrono::duration<double>(std::chrono::steady_clock::now() - c0).count();
+  p_ = saved;
+  crossings.resize(ncross);
+  is_member_ = std::move(mem_saved);
+  return dt;
+}
+
 // ---------------------------------------------------------------------------------------
 // Multi-rate look-ahead
+bool System::wall_reach(const Wall& W, Vec3 x0, Vec3 v, Vec3 a, double dev, double r,
+                        double T) const {
+  // Can a sphere of radius r whose path deviates from the free flight x0 + v t + a t^2/2 by at
+  // most dev t come within r + margin of the wall W for some t in [0, T]?
+  // Conservative advancement along the parabola: with L the Lipschitz constant of the wall
+  // distance f, phi(t) = f(x_free(t)) - L dev t bounds f(x(t)) from below, and over [t, t + dt]
+  // phi drops by at most L (|v + a t| + |a| (T - t) + dev) dt. So from a point where
+  // phi - r - margin = g > 0 the path is clear for dt = g / (L (...)); and it is clear to T when
+  // g exceeds L times the longest possible remaining path. Undecided after 64 evaluations
+  // (a grazing path): reported as reachable, which is always safe. A plane: the same with
+  // L = 1. Compared with the single test at t = 0 (gap < L ((|v| + D) T + |a| T^2/2)), this
+  // sees that a particle just inserted in front of an outlet flies away from the body.
+  const double L = W.lipschitz, am = norm(a);
+  const double reach0 = L * ((norm(v) + dev) * T + 0.5 * am * T * T) + margin_;
+  if (W.lower_bound(x0) - r >= reach0) return false;  // far from the wall: no evaluation
+  double t = 0.0;
+  for (int it = 0; it < 64; ++it) {
+    const Vec3 x = x0 + t * v + (0.5 * t * t) * a;
+    const double g = W.distance(x, nullptr) - L * dev * t - r - margin_;
+    if (g <= 0.0) return true;
+    const double vt = norm(v + t * a), rest = T - t;
+    if (L * ((vt + dev) * rest + 0.5 * am * rest * rest) < g) return false;
+    t += g / (L * (vt + am * rest + dev));
+    if (t >= T) return false;
+  }
+  return true;
+}
+
+int64_t System::pending_cut(int64_t nsteps) {
+  // The particles scheduled to enter during this interval (entry step s_e inside it) did not
+  // take part in the look-ahead. A particle that provably touches nothing from s_e to the
+  // interval end is left queued: it enters at the next interval start by its exact free
+  // flight (the state a small-step run gives it to round-off, with the same events). If one
+  // could touch a particle, another new particle or a wall, the interval is cut at the
+  // earliest such entry step and the particle enters there (the look-ahead bounds hold for
+  // any shorter interval, so the groups stay valid). Returned: the step where the interval
+  // ends. Tests, with the real particles' look-ahead state at the interval start t0:
+  //  * new particle p - particle j: p's path x_p(t) = x_e + v_e (t - t_e) + g (t - t_e)^2/2 is
+  //    one parabola over the whole interval, so evaluated at t0 (before p exists: a virtual
+  //    position behind the outlet) the same bound as between two particles applies:
+  //    gap < |v_p - v_j| H + |g - a_j| H^2/2 + D_j H + margin;
+  //  * p - q both new: the same with D = 0;
+  //  * p - wall: wall_reach from the entry state at s_e over the rest of the interval.
+  const int64_t end = step_ + nsteps;
+  const double H = double(nsteps) * h_;
+  const double t0 = time();
+  struct Virt { Vec3 x, v; double r; int64_t wake; };
+  std::vector<Virt> vs;
+  int64_t cut = end;
+  for (std::size_t k = pend_next_; k < pend_.size(); ++k) {
+    const Pending& q = pend_[k];
+    const int64_t wake = wake_step(q.t);
+    if (wake >= end) break;  // sorted by time: the rest enter later
+    const double tau = t0 - q.t;  // <= 0
+    const Virt p{q.pos + tau * q.vel + (0.5 * tau * tau) * g_, q.vel + tau * g_, q.radius, wake};
+    int64_t mine = end;
+    // walls, from the entry state
+    const double de = double(wake) * h_ - q.t;
+    const Vec3 xe = q.pos + de * q.vel + (0.5 * de * de) * g_, ve = q.vel + de * g_;
+    const double Te = double(end - wake) * h_;
+    for (const Wall& W : walls_)
+      if (!W.absorbing && wall_reach(W, xe, ve, g_, 0.0, q.radius, Te)) mine = wake;
+    if (pp_contacts_) {
+      // real particles near the path (the grid of the look-ahead)
+      if (mine == end && la_grid_) {
+        const double R = p.r + la_rmax_ + (norm(p.v - la_ub_) + la_vdev_ + la_dmax_) * H +
+                         0.5 * (norm(g_ - la_ab_) + la_adev_) * H * H + margin_;
+        sweep_.visit(p.x - Vec3{R, R, R}, p.x + Vec3{R, R, R}, [&](int32_t j) {
+          if (mine < end) return;
+          const Vec3 xj{p_.px[j], p_.py[j], p_.pz[j]}, vj{p_.vx[j], p_.vy[j], p_.vz[j]};
+          const Vec3 aj{acc_[3 * j], acc_[3 * j + 1], acc_[3 * j + 2]};
+          const double gap = norm(xj - p.x) - p.r - p_.rad[j];
+          const double bound = norm(p.v - vj) * H + 0.5 * norm(g_ - aj) * H * H + dev_[j] * H + margin_;
+          if (gap < bound) mine = wake;
+        });
+      }
+      // the other new particles of the interval (earlier ones: the pair enters at the first)
+      for (const Virt& o : vs) {
+        const double gap = norm(o.x - p.x) - p.r - o.r;
+        if (gap < norm(o.v - p.v) * H + margin_) mine = std::min(mine, o.wake);
+      }
+    }
+    cut = std::min(cut, mine);
+    vs.push_back(p);
+  }
+  return cut;
+}
+
 template <LawKind L>
-void System::build_groups(int64_t nsteps) {
+bool System::build_groups(int64_t nsteps, std::size_t limit) {
   // Which particles can touch another particle or a wall within the interval H?
   //
   // Free flight of two particles: their separation changes by at most
@@ -989,7 +1270,8 @@ void System::build_groups(int64_t nsteps) {
   // group, enlarged by the safety factor (1 + energy_safety_) for the O((omega h)^2) energy
   // error of velocity Verlet. A pair (i, j) is linked when
   //   gap_ij < |v_i - v_j| H + |a_i - a_j| H^2/2 + (D_i + D_j) H + margin,
-  // a particle and a wall when gap < L_w ((|v_i| + D_i) H + |a_i| H^2/2) + margin.
+  // a particle and a wall when its path can come within r_i + margin of the wall (tested by
+// conservative advancement along the free-flight parabola, System::wall_reach).
   // Linked particles form components (union-find); D is recomputed for the components and
   // the search repeated until no link is added (D only grows, so this terminates). Pairs
   // never linked cannot touch within H: collisions are never missed.
@@ -999,7 +1281,9 @@ void System::build_groups(int64_t nsteps) {
   wpairs_.clear();
   members_.clear();
   is_member_.assign(n, 0);
-  if (n == 0) return;
+  la_grid_ = false;
+  la_dmax_ = 0.0;
+  if (n == 0) return true;
   dev_.assign(n, 0.0);
   uf_.resize(n);
   std::vector<double>& ax = acc_;  // free-flight accelerations, 3 per particle
@@ -1028,8 +1312,13 @@ void System::build_groups(int64_t nsteps) {
   }
   const double margin = 1e-3 * rmin;  // [m] covers round-off of positions (~1e-16 |x|)
   margin_ = margin;
-  const double cell = 2 * rmax + 2 * vdev_max * H + adev_max * H * H + margin;
-  grid_.build(p_.px.data(), p_.py.data(), p_.pz.data(), n, cell);
+  sweep_.build(p_.px.data(), p_.py.data(), p_.pz.data(), n);
+  la_grid_ = true;
+  la_ub_ = ub;
+  la_ab_ = ab;
+  la_vdev_ = vdev_max;
+  la_adev_ = adev_max;
+  la_rmax_ = rmax;
 
   auto linked = [&](std::size_t i, std::size_t j) {
     const double gap = norm(pos(j) - pos(i)) - p_.rad[i] - p_.rad[j];
@@ -1039,35 +1328,54 @@ void System::build_groups(int64_t nsteps) {
   };
   std::vector<uint8_t> searched;  // only the components' members search again
   double dmax = 0.0;
-  auto search = [&](std::size_t i, bool only_higher) {
+  // a member's links: to non-members (D_j = 0) through the grid, within the reach of i's own
+  // bound; member-member links apart (member_pairs), so that one large D does not widen the
+  // grid query of every member
+  auto search = [&](std::size_t i) {
     if (!pp_contacts_) return;
     const Vec3 xi = pos(i);
-    const double R = p_.rad[i] + rmax + (norm(vel(i) - ub) + vdev_max + dev_[i] + dmax) * H +
+    const double R = p_.rad[i] + rmax + (norm(vel(i) - ub) + vdev_max + dev_[i]) * H +
                      0.5 * (norm(acc(i) - ab) + adev_max) * H * H + margin;
-    grid_.visit(xi - Vec3{R, R, R}, xi + Vec3{R, R, R}, [&](int32_t j) {
-      if (std::size_t(j) == i) return;
-      if (only_higher ? std::size_t(j) < i : (is_member_[j] && std::size_t(j) < i)) return;
+    sweep_.visit(xi - Vec3{R, R, R}, xi + Vec3{R, R, R}, [&](int32_t j) {
+      if (is_member_[j]) return;
       if (linked(i, j)) pairs_.push_back({int32_t(std::min<std::size_t>(i, j)),
                                           int32_t(std::max<std::size_t>(i, j)), false, {}, 0});
     });
+  };
+  auto member_pairs = [&]() {
+    if (!pp_contacts_) return;
+    const std::size_t m = members_.size();
+    if (m <= 512) {  // all pairs: cheaper than grid queries at the widest deviation
+      for (std::size_t a = 0; a < m; ++a)
+        for (std::size_t b = a + 1; b < m; ++b)
+          if (linked(std::size_t(members_[a]), std::size_t(members_[b])))
+            pairs_.push_back({members_[a], members_[b], false, {}, 0});  // members_ ascending
+      return;
+    }
+    for (const int32_t i : members_) {
+      const Vec3 xi = pos(i);
+      const double R = p_.rad[i] + rmax + (norm(vel(i) - ub) + vdev_max + dev_[i] + dmax) * H +
+                       0.5 * (norm(acc(i) - ab) + adev_max) * H * H + margin;
+      sweep_.visit(xi - Vec3{R, R, R}, xi + Vec3{R, R, R}, [&](int32_t j) {
+        if (!is_member_[j] || j <= i) return;
+        if (linked(std::size_t(i), std::size_t(j))) pairs_.push_back({i, j, false, {}, 0});
+      });
+    }
   };
   auto wall_search = [&](std::size_t i) {
     for (std::size_t w = 0; w < walls_.size(); ++w) {
       const Wall& W = walls_[w];
       if (W.absorbing) continue;
-      const double bound =
-          W.lipschitz * ((norm(vel(i)) + dev_[i]) * H + 0.5 * norm(acc(i)) * H * H) + margin;
-      if (W.lower_bound(pos(i)) - p_.rad[i] >= bound) continue;
-      const double gap = W.distance(pos(i), nullptr) - p_.rad[i];
-      if (gap < bound) wpairs_.push_back({int32_t(i), int32_t(w), false, {}, 0});
+      if (wall_reach(W, pos(i), vel(i), acc(i), dev_[i], p_.rad[i], H))
+        wpairs_.push_back({int32_t(i), int32_t(w), false, {}, 0});
     }
   };
-  // iteration 0: every pair in adjacent cells, no deviation (the cell covers
-  // r_i + r_j + the free-flight bound)
+  // iteration 0: every pair closer than r_i + r_j + the largest free-flight bound, no
+  // deviation (sort and sweep)
   if (pp_contacts_) {
     const double bmax = 2 * rmax + 2 * vdev_max * H + adev_max * H * H + margin;
     const double b2 = bmax * bmax;
-    grid_.for_each_pair([&](int32_t i, int32_t j) {
+    sweep_.for_each_pair(bmax, [&](int32_t i, int32_t j) {
       const double dx = p_.px[j] - p_.px[i], dy = p_.py[j] - p_.py[i], dz = p_.pz[j] - p_.pz[i];
       if (dx * dx + dy * dy + dz * dz >= b2) return;
       if (linked(std::size_t(i), std::size_t(j)))
@@ -1075,7 +1383,7 @@ void System::build_groups(int64_t nsteps) {
     });
   }
   for (std::size_t i = 0; i < n; ++i) wall_search(i);
-  if (pairs_.empty() && wpairs_.empty()) return;
+  if (pairs_.empty() && wpairs_.empty()) return true;
 
   struct Comp {
     double M, ke, erot, stored, aext, krel;
@@ -1088,7 +1396,30 @@ void System::build_groups(int64_t nsteps) {
     return a;
   };
   const std::size_t nm = mats_.size();
-  std::size_t nl = pairs_.size(), nwl = wpairs_.size();
+  // the link sets of the previous search, sorted: the iteration stops when a search with the
+  // new deviation bounds reproduces them exactly (the pair links only grow with D; comparing
+  // the sets, not their sizes, also covers the wall test, whose bounded-iteration answer is
+  // conservative but not strictly monotone in D)
+  auto by_ij = [](const PairEntry& a, const PairEntry& b) { return a.i != b.i ? a.i < b.i : a.j < b.j; };
+  auto by_iw = [](const WallEntry& a, const WallEntry& b) { return a.i != b.i ? a.i < b.i : a.w < b.w; };
+  std::sort(pairs_.begin(), pairs_.end(), by_ij);
+  std::sort(wpairs_.begin(), wpairs_.end(), by_iw);
+  std::vector<std::pair<int32_t, int32_t>> prev_pp, prev_pw;
+  auto snapshot = [&]() {
+    prev_pp.clear();
+    prev_pw.clear();
+    for (const auto& e : pairs_) prev_pp.push_back({e.i, e.j});
+    for (const auto& e : wpairs_) prev_pw.push_back({e.i, e.w});
+  };
+  auto same = [&]() {
+    if (pairs_.size() != prev_pp.size() || wpairs_.size() != prev_pw.size()) return false;
+    for (std::size_t k = 0; k < pairs_.size(); ++k)
+      if (pairs_[k].i != prev_pp[k].first || pairs_[k].j != prev_pp[k].second) return false;
+    for (std::size_t k = 0; k < wpairs_.size(); ++k)
+      if (wpairs_[k].i != prev_pw[k].first || wpairs_[k].w != prev_pw[k].second) return false;
+    return true;
+  };
+  snapshot();
   for (int iter = 0; iter < 1000; ++iter) {
     ++stats_.group_iterations;
     // members and components
@@ -1098,6 +1429,13 @@ void System::build_groups(int64_t nsteps) {
     for (const auto& e : wpairs_) is_member_[e.i] = 1;
     for (std::size_t i = 0; i < n; ++i)
       if (is_member_[i]) members_.push_back(int32_t(i));
+    if (members_.size() > limit) {  // percolating: the caller retries with a shorter interval
+      for (const int32_t m : members_) is_member_[m] = 0;
+      members_.clear();
+      pairs_.clear();
+      wpairs_.clear();
+      return false;
+    }
     for (const int32_t m : members_) { uf_[m] = m; comp[m] = Comp{0, 0, 0, 0, 0, 0, {}, false}; }
     for (const auto& e : pairs_) {
       const int32_t a = find(e.i), b = find(e.j);
@@ -1148,13 +1486,16 @@ void System::build_groups(int64_t nsteps) {
     pairs_.clear();
     wpairs_.clear();
     for (const int32_t m : members_) {
-      search(std::size_t(m), false);
+      search(std::size_t(m));
       wall_search(std::size_t(m));
     }
-    if (pairs_.size() == nl && wpairs_.size() == nwl) break;
-    nl = pairs_.size();
-    nwl = wpairs_.size();
+    member_pairs();
+    std::sort(pairs_.begin(), pairs_.end(), by_ij);
+    std::sort(wpairs_.begin(), wpairs_.end(), by_iw);
+    if (same()) break;
+    snapshot();
   }
+  la_dmax_ = dmax;
   // final member list (the last search can only have reproduced the same sets)
   for (const int32_t m : members_) is_member_[m] = 0;
   members_.clear();
@@ -1162,6 +1503,7 @@ void System::build_groups(int64_t nsteps) {
             [](const PairEntry& a, const PairEntry& b) { return a.i != b.i ? a.i < b.i : a.j < b.j; });
   refresh_members();
   load_history();
+  return true;
 }
 
 // ---------------------------------------------------------------------------------------
@@ -1253,8 +1595,32 @@ void System::free_flight_members(int64_t k, int64_t step_index) {
 }
 
 template <LawKind L>
-void System::interval_multirate(int64_t n) {
-  build_groups<L>(n);
+int64_t System::interval_multirate(int64_t n) {
+  // The deviation bound of a group grows with its energy (a group touching a wall: its whole
+  // lab-frame kinetic energy), and so does its reach: in a dense part of the stream over a long
+  // interval the groups can percolate through the whole stream, each fixed-point iteration
+  // costing O(members^2). Any shorter interval is as valid (the cut does not change the
+  // physics: both modes stay equal), so the interval is quartered until the groups stay below
+  // 24 + n/32 members; at 16 steps or fewer the groups are accepted whatever their size. The
+  // length that worked is kept for the next interval and doubled after each interval that
+  // needed no cut, back up to the flight step (la_len_, part of the checkpointed state): a
+  // dense stream settles at its own effective flight step without paying an aborted
+  // look-ahead per interval.
+  const std::size_t limit = 24 + p_.size() / 32;
+  if (la_len_ < 1) la_len_ = nflight_;
+  n = std::min(n, la_len_);
+  bool cut_here = false;
+  while (!build_groups<L>(n, n > 16 ? limit : std::numeric_limits<std::size_t>::max())) {
+    n = std::max<int64_t>(1, n / 4);
+    ++stats_.shortened;
+    cut_here = true;
+  }
+  la_len_ = cut_here ? n : std::min(nflight_, 2 * la_len_);
+  const int64_t cut = pending_cut(n);
+  if (cut < step_ + n) {
+    n = cut - step_;
+    ++stats_.insertion_cuts;
+  }
   int64_t small = 0;
   for (int64_t s = 0; s < n && !members_.empty();) {
     const int64_t k = safe_jump(n - s);
@@ -1275,6 +1641,8 @@ void System::interval_multirate(int64_t n) {
   lists_valid_ = false;  // the pair lists now hold the groups, not a Verlet list
   stats_.small_updates += small * int64_t(members_.size());
   stats_.free_updates += int64_t(p_.size() - members_.size());
+  stats_.group_members += int64_t(members_.size());
+  return n;
 }
 
 template <LawKind L>
@@ -1285,16 +1653,27 @@ void System::advance_impl(int64_t nsteps, bool multirate) {
     // intervals are aligned to multiples of nflight steps, so the cut does not depend on how
     // the caller splits an advance
     const int64_t into = step_ % nflight_;
-    const int64_t n = std::min(left, nflight_ - into);
+    int64_t n = std::min(left, nflight_ - into);
     insert_pending();
-    if (multirate) interval_multirate<L>(n);
-    else interval_global<L>(n);
+    if (multirate) {
+      n = interval_multirate<L>(n);
+    } else {
+      // the global run cuts its interval at the next entry step (insertion exact to h)
+      const int64_t w = next_wake();
+      if (w > step_ && w - step_ < n) n = w - step_;
+      interval_global<L>(n);
+    }
     step_ += n;
     left -= n;
     ++stats_.intervals;
     stats_.steps += n;
+    // at a step boundary, first the particles entering at or before it (in the multi-rate
+    // run also those placed here by their free flight, pending_cut), then the removal - at
+    // the aligned boundaries and at the end of the advance only: the same steps and the same
+    // particle order in both modes, whatever cuts the insertions make
+    insert_pending();
     check_finite();
-    remove_escaped();
+    if (step_ % nflight_ == 0 || left == 0) remove_escaped();
   }
 }
 
@@ -1366,13 +1745,14 @@ StateArrays System::export_state() const {
   // counters, stepping parameters (checked/applied on import), set-up sizes (checked)
   s.i64["counters"] = {step_, next_id_, injected_, nflight_, int64_t(pp_contacts_),
                        int64_t(walls_.size()), int64_t(mats_.size()), int64_t(planes_.size()),
-                       int64_t(lists_valid_)};
+                       int64_t(lists_valid_), la_len_};
   f["parameters"] = {h_, skin_, max_overlap_, energy_safety_, disp_};
   s.i64["removed_per_boundary"] = removed_by_;
   const Stats& st = stats_;
   s.i64["stats"] = {st.steps, st.intervals, st.small_updates, st.free_updates, st.rebuilds,
                     st.group_iterations, st.inserted, st.removed, st.contacts_pp,
-                    st.contacts_pw, st.insertion_wall_fixes};
+                    st.contacts_pw, st.insertion_wall_fixes, st.insertion_particle_fixes,
+                    st.insertion_cuts, st.group_members, st.shortened};
   f["planes"] = planes_;
   // Verlet list of the global mode (valid only between global intervals)
   {
@@ -1450,7 +1830,10 @@ void System::import_state(const StateArrays& s) {
                                   " values, expected " + std::to_string(n));
     return v;
   };
-  const auto& cnt = sized(lv("counters"), 9, "counters");
+  // 10 counters (9 in checkpoints written before the adaptive look-ahead length)
+  std::vector<int64_t> cnt(lv("counters"));
+  if (cnt.size() == 9) cnt.push_back(0);
+  sized(cnt, 10, "counters");
   if (cnt[5] != int64_t(walls_.size()) || cnt[6] != int64_t(mats_.size()) ||
       cnt[7] != int64_t(planes_.size()))
     throw std::invalid_argument(
@@ -1503,7 +1886,11 @@ void System::import_state(const StateArrays& s) {
                       {vel[3 * k], vel[3 * k + 1], vel[3 * k + 2]}, r[k], mt[k]});
   }
   const auto& rb = sized(lv("removed_per_boundary"), 6 + walls_.size(), "removed_per_boundary");
-  const auto& st = sized(lv("stats"), 11, "stats");
+  // 15 counters (11 in checkpoints written before the insertion counters were added)
+  const auto& st0 = lv("stats");
+  std::vector<int64_t> st(st0);
+  if (st.size() == 11) st.resize(15, 0);
+  sized(st, 15, "stats");
   const auto& vp = iv("verlet_pairs");
   const auto& vw = iv("verlet_wall_pairs");
   if (vp.size() % 2 || vw.size() % 2) throw std::invalid_argument("state: odd Verlet pair arrays");
@@ -1576,7 +1963,8 @@ void System::import_state(const StateArrays& s) {
   injected_ = cnt[2];
   energy_safety_ = par[3];
   removed_by_ = rb;
-  stats_ = Stats{st[0], st[1], st[2], st[3], st[4], st[5], st[6], st[7], st[8], st[9], st[10]};
+  stats_ = Stats{st[0], st[1], st[2], st[3], st[4], st[5], st[6],
+                 st[7], st[8], st[9], st[10], st[11], st[12], st[13], st[14]};
   collisions = std::move(ev_pp);
   wall_events = std::move(ev_pw);
   crossings = std::move(ev_c);
@@ -1588,6 +1976,7 @@ void System::import_state(const StateArrays& s) {
   for (std::size_t k = 0; k < vw.size(); k += 2) wpairs_.push_back({vw[k], vw[k + 1], false, {}, 0});
   refresh_members();
   lists_valid_ = cnt[8] != 0;
+  la_len_ = cnt[9];
   disp_ = par[4];
 }
 

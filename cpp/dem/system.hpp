@@ -8,9 +8,14 @@
 // the pair lists and written back at the interval end (or at a list rebuild).
 //
 // Time: an integer step counter times the contact step h (exact, reproducible). Time is cut
-// into intervals of `nflight` steps (the flight step H = nflight h); insertion, removal and
-// the multi-rate grouping happen at interval boundaries, in both stepping modes, so the
-// global small-step run and the multi-rate run see the same events (DESIGN section 3).
+// into intervals of `nflight` steps (the flight step H = nflight h); removal happens at these
+// aligned boundaries (and at the end of an advance), in both stepping modes. Insertion is
+// exact to the contact step: a particle scheduled at time t enters at the first step s with
+// s h >= t, moved there by < h of exact free flight; the global mode cuts its intervals at
+// every insertion step, the multi-rate mode only where the look-ahead finds that the new
+// particle could touch something before the interval ends (otherwise it is placed at the
+// interval end by its exact free flight: the same state to round-off, see
+// System::pending_cut). So both runs see the same events (DESIGN section 3).
 //
 // Two stepping modes share the force kernels:
 //  * global: every particle takes every small step h (velocity Verlet); contacts from a
@@ -20,7 +25,9 @@
 //    within H (bounded approach speed, see System::build_groups); those particles and the
 //    components they form advance with h over H; all others take one exact free-flight step
 //    x += v H + a H^2/2, v += a H (velocity Verlet is exact for constant acceleration, so
-//    both modes agree to round-off in free flight).
+//    both modes agree to round-off in free flight). An interval is shortened where the groups
+//    would percolate through a dense stream (interval_multirate) or cut at the entry step of a
+//    new particle that could touch something (pending_cut).
 #pragma once
 #include <cstdint>
 #include <map>
@@ -144,6 +151,10 @@ struct Stats {
   int64_t contacts_pp = 0;  // particle-particle contact events
   int64_t contacts_pw = 0;  // particle-wall contact events
   int64_t insertion_wall_fixes = 0;  // insertions moved out of an interpolated wall overlap
+  int64_t insertion_particle_fixes = 0;  // insertions moved out of an overlap with a particle
+  int64_t insertion_cuts = 0;  // multi-rate intervals cut at the entry step of a new particle
+  int64_t group_members = 0;   // multi-rate: group members summed over the intervals
+  int64_t shortened = 0;       // multi-rate intervals shortened because the groups percolated
 };
 
 // Uniform cell list over the occupied cells only: particles sorted by the linear key
@@ -182,6 +193,30 @@ class CellGrid {
   mutable int shift_ = 0;
 };
 
+// Sort and sweep along one axis (the longest extent of the particle cloud), for the
+// multi-rate look-ahead of a dilute stream: the cell list above finds ~1 particle per occupied
+// cell there and spends its time on cell bookkeeping, while a sweep over coordinates sorted
+// along the stream touches only the particles within the cut-off of that coordinate (a few),
+// from contiguous arrays. The previous order is re-sorted by insertion (O(n) when nearly
+// sorted, as from one interval to the next; std::sort beyond a budget); ties by index, so
+// the order is unique.
+class Sweep {
+ public:
+  void build(const double* x, const double* y, const double* z, std::size_t n);
+  // every pair with |dx|, |dy|, |dz| < cut, once (f(i, j) with particle indices)
+  template <class F>
+  void for_each_pair(double cut, F&& f) const;
+  // every particle in the box [lo, hi]
+  template <class F>
+  void visit(Vec3 lo, Vec3 hi, F&& f) const;
+
+ private:
+  int axis_ = 2;
+  std::vector<int32_t> order_;
+  std::vector<double> s_, u_, w_;  // sorted coordinate (the sweep axis) and the other two
+  std::vector<uint8_t> seen_;
+};
+
 class System {
  public:
   System(LawKind law, Vec3 gravity, double shear_ratio);
@@ -206,8 +241,8 @@ class System {
   std::vector<int64_t> add_spheres(std::size_t n, const double* pos, const double* vel,
                                    const double* omega, const double* radius,
                                    const int32_t* material);
-  // Queue insertions at absolute times t [s]; inserted at the first interval boundary at or
-  // after t, moved there by the exact free flight under gravity (see insert_pending).
+  // Queue insertions at absolute times t [s]; inserted at the first contact step at or after
+  // t, moved there by the exact free flight under gravity (see insert_pending, pending_cut).
   void schedule(std::size_t n, const double* t, const double* pos, const double* vel,
                 const double* radius, const int32_t* material);
   void set_external_force(std::size_t n, const double* f);
@@ -240,6 +275,10 @@ class System {
   StateArrays export_state() const;
   void import_state(const StateArrays& s);
 
+  // Benchmark hook: wall time [s] of `repeats` free-flight updates of all particles over one
+  // flight step; the state is restored afterwards (benchmarks/dem/free_flight.py).
+  double time_free_flight(int64_t repeats);
+
   // Kinetic energy (translation + rotation) [J] and linear momentum [kg m/s], for tests.
   double kinetic_energy() const;
   Vec3 momentum() const;
@@ -266,9 +305,13 @@ class System {
   template <LawKind L>
   void interval_global(int64_t n);
   template <LawKind L>
-  void interval_multirate(int64_t n);
+  int64_t interval_multirate(int64_t n);
+  int64_t pending_cut(int64_t n);
+  int64_t wake_step(double t) const;
+  int64_t next_wake() const;
+  bool wall_reach(const Wall& W, Vec3 x0, Vec3 v, Vec3 a, double dev, double r, double T) const;
   template <LawKind L>
-  void build_groups(int64_t n);
+  bool build_groups(int64_t n, std::size_t limit);
   template <LawKind L>
   void compute_forces(int64_t step_index);
   template <LawKind L>
@@ -338,6 +381,14 @@ class System {
   double disp_ = 0.0;         // [m] accumulated max displacement since the last rebuild
   double margin_ = 0.0;       // [m] look-ahead margin of the current interval
   CellGrid grid_;
+  Sweep sweep_;  // the look-ahead's
+  // summary of the last look-ahead, for the test of the particles entering in its interval:
+  // mean velocity and free-flight acceleration, the largest deviations from them, the
+  // largest radius and deviation bound D; grid_ valid for the current particles
+  Vec3 la_ub_, la_ab_;
+  double la_vdev_ = 0, la_adev_ = 0, la_rmax_ = 0, la_dmax_ = 0;
+  bool la_grid_ = false;
+  int64_t la_len_ = 0;  // multi-rate interval length [steps] that the groups allowed last (0: H)
 
   // multi-rate work arrays (sized to the particle count, reused)
   std::vector<double> dev_;    // velocity-deviation bound D_i [m/s]

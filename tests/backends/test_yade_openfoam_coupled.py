@@ -9,6 +9,7 @@ from __future__ import annotations
 import os
 import subprocess
 import warnings
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -53,11 +54,40 @@ def test_single_sphere_relaxes_as_stokes(sphere_runs):
     setup, runs = sphere_runs
     tr = runs[1]["trace"]
     t, u = tr[:, 0], tr[:, 5]
-    assert len(t) == setup.steps and np.all(tr[:, 1] == 0)
+    assert len(t) == setup.steps + 1 and np.all(tr[:, 1] == 0)
     assert np.max(np.abs(u - setup.analytic(t))) < 1e-2 * setup.u_gas
     assert np.max(np.abs(u - setup.discrete(t))) < 3e-3 * setup.u_gas
     assert runs[1]["openfoam"]["terminated_cleanly"] is True
     assert runs[1]["openfoam"]["exchanges"] == setup.steps
+
+
+def test_native_backend_gives_the_same_relaxation(sphere_runs):
+    """The native half of the cross-check: the same sphere, gas, CFD step (0.1 ms) and DEM
+    sub-steps (20 per exchange) on the native layers (MAC PISO gas in a periodic box of the same
+    1 mm cells, uniform u_f; powderstream.dem; Coupler; CoupledStepper in two_way mode, the
+    reaction on as in powderstreamFoam). Tolerances, as a fraction of the slip 1 m/s:
+    - 1e-2 against the analytic Stokes law and 3e-3 against the explicit-exchange solution, the
+      bounds of the yade-openfoam test above (same lag, same host-cell slow-down; measured
+      0.24 % and 0.10 %);
+    - 6e-3 between the two backends: each lies within 3e-3 of the same explicit solution, so
+      they differ by at most twice that whatever the discretisation of the reaction's local
+      disturbance (MAC faces + trapezoidal deposit vs cell centres + host cell); measured
+      0.035 %. The transverse velocities the disturbance induces agree too (both ~1.1e-4 and
+      1.3-1.6e-4 m/s; not asserted, they are the discretisations' own)."""
+    from powderstream.backends.yade_openfoam.verification import run_native_sphere
+
+    setup, runs = sphere_runs
+    nat = run_native_sphere(setup)["trace"]
+    t, u = nat[:, 0], nat[:, 5]
+    assert len(t) == setup.steps
+    assert np.max(np.abs(u - setup.analytic(t))) < 1e-2 * setup.u_gas
+    assert np.max(np.abs(u - setup.discrete(t))) < 3e-3 * setup.u_gas
+    yof = runs[1]["trace"]
+    k_y = np.rint(yof[:, 0] / setup.dt_cfd).astype(int)
+    k_n = np.rint(t / setup.dt_cfd).astype(int)
+    common, iy, i_n = np.intersect1d(k_y, k_n, return_indices=True)
+    assert len(common) == setup.steps
+    assert np.max(np.abs(yof[iy, 5] - u[i_n])) < 6e-3 * setup.u_gas
 
 
 def test_two_fluid_ranks_give_the_same_trajectory(sphere_runs):
@@ -115,23 +145,20 @@ def test_particle_outside_the_mesh_does_not_deadlock(yof, tmp_path):
     setup = SphereSetup(lost_particle=True, steps=20)
     r = run_sphere(yof, setup, tmp_path / "lost", 2, timeout=120)
     lost = r["trace"][r["trace"][:, 1] == 1]
-    assert len(lost) == setup.steps
+    assert len(lost) == setup.steps + 1
     assert np.all(lost[:, 5:8] == 0.0) and np.all(lost[:, 2] == 25e-3)
     assert r["openfoam"]["particles_outside_mesh"] == setup.steps
 
 
-def _group_alive(pgid: int) -> bool:
-    try:
-        os.killpg(pgid, 0)
-    except ProcessLookupError:
-        return False
-    return True
+def _group_alive(sid: int) -> bool:
+    """Whether any process of the job's session (mpiexec and its ranks) is alive."""
+    return bool(stack.session_processes(sid))
 
 
 def test_a_dying_rank_stops_the_job_and_keeps_the_logs(yof, tmp_path):
     """The solver dies at start (its couplingProperties removed): OpenFOAM's fatal error aborts
     MPI_COMM_WORLD, the launcher reports a SimulationError naming the log, and no process of the
-    job is left (checked by process group)."""
+    job is left (checked over its session: mpiexec and every rank)."""
     from pathlib import Path
 
     from powderstream.backends.yade_openfoam.foamcase import build_mesh, write_dictionaries
@@ -162,9 +189,61 @@ def test_a_dying_rank_stops_the_job_and_keeps_the_logs(yof, tmp_path):
     assert not _group_alive(seen["pgid"])
 
 
+def test_a_solver_killed_mid_run_stops_the_job_and_keeps_partial_results(yof, tmp_path):
+    """powderstreamFoam is killed (SIGKILL) while the coupled run is going: mpiexec sees the
+    dead rank and stops YADE; the launcher raises a SimulationError naming the log, no process
+    of the job is left (checked over the job's session: OpenMPI gives every rank its own
+    process group), and the records written so far are mapped:
+    YADE's last periodic save (every 0.5 s here) and the summary with status 'failed'."""
+    import signal
+
+    from powderstream.backends.yade_openfoam.foamcase import build_mesh, write_dictionaries
+    from powderstream.backends.yade_openfoam.results import collect
+
+    setup = SphereSetup(steps=5000)
+    d = tmp_path / "killed"
+    spec = setup.foam_spec(1)
+    write_dictionaries(spec, d)
+    build_mesh(spec, d, yof.utility_environment())
+    cfg = setup.yade_config()
+    cfg.records_every_s = 0.5
+    cfg.write(d)
+    seen = {}
+    real_popen = subprocess.Popen
+
+    def spy(*a, **k):
+        p = real_popen(*a, **k)
+        seen["pgid"] = p.pid
+        return p
+
+    def progress(t, it, of, n):
+        # the second progress line (>= 1 s in, so a periodic save exists): kill the solver
+        seen["reports"] = seen.get("reports", 0) + 1
+        if seen["reports"] == 2 and "killed" not in seen:
+            for pid, comm in stack.session_processes(seen["pgid"]).items():
+                if comm.startswith("powderstreamFoa"):
+                    os.kill(pid, signal.SIGKILL)
+                    seen["killed"] = pid
+
+    subprocess.Popen = spy
+    try:
+        with pytest.raises(SimulationError, match="failed.*all ranks stopped.*log"):
+            stack.run_mpmd(stack.mpmd_command(yof, Path("yade/yade_driver.py"), 1), d,
+                           yof.environment(), d / "log.run", timeout=120, progress=progress)
+    finally:
+        subprocess.Popen = real_popen
+    assert "killed" in seen
+    assert not _group_alive(seen["pgid"])
+    s = collect(tmp_path / "out", d, message="killed")
+    assert s["status"] == "failed" and s["message"] == "killed"
+    partial = s["yade_openfoam"]["time"]["dem_iterations"]
+    assert partial is not None and 0 < partial < setup.steps * setup.substeps
+    assert s["mass_balance"]["exact"] is True
+
+
 def _run_mismatched(yof, d, foam_steps: int, yade_steps: int, timeout: float):
     """Run the sphere set-up with a different number of exchanges on the two sides; return the
-    job's process group id (the exception propagates)."""
+    job's session id (the exception propagates)."""
     from pathlib import Path
 
     from powderstream.backends.yade_openfoam.foamcase import build_mesh, write_dictionaries
@@ -209,7 +288,7 @@ def test_more_dem_exchanges_than_cfd_steps_fail_clearly(yof, tmp_path):
 def test_a_hung_job_is_killed_at_the_timeout(yof, tmp_path):
     """The solver expects 30 exchanges, YADE makes 3 and exits: the solver would wait forever
     for the next broadcast (nothing in FoamCoupling checks that the sides agree). The launcher
-    stops the job at the timeout, with its whole process group."""
+    stops the job at the timeout, with every process of its session."""
     with pytest.raises(SimulationError, match="timed out"):
         _run_mismatched(yof, tmp_path / "h", 30, 3, timeout=20)
     assert not _group_alive(the_pgid[0])
@@ -231,9 +310,9 @@ def test_small_jet_end_to_end(tmp_path):
                  "growth": 1.2}}})
     s = yade_openfoam.run(case, tmp_path / "jet", fluid_ranks=2, end_time=5e-5, timeout=600,
                           progress=False, gas_start=False)
-    assert s["complete"] is True
+    assert s["status"] == "completed" and s["yade_openfoam"]["complete"] is True
     mb = s["mass_balance"]
-    assert mb["balanced"] is True and mb["injected"] > 0
+    assert mb["exact"] is True and mb["injected"] > 0
     events = np.load(tmp_path / "jet" / "yade-openfoam" / "yade" / "insertion.npz")["time"]
     assert mb["injected"] + mb["not_yet_inserted"] == len(events)
     from powderstream.backends.yade_openfoam.foamcase import _patch_face_areas
@@ -241,5 +320,5 @@ def test_small_jet_end_to_end(tmp_path):
 
     areas = _patch_face_areas(tmp_path / "jet" / "yade-openfoam", None, None)
     for o in Nozzle.from_case(case).outlets:
-        u = np.asarray(s["mesh"]["outlet_velocity"][o.name])
+        u = np.asarray(s["yade_openfoam"]["mesh"]["outlet_velocity"][o.name])
         assert -(areas[o.name] @ u).sum() == pytest.approx(o.volumetric_flow, rel=1e-12)

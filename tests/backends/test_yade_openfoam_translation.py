@@ -6,6 +6,8 @@ from __future__ import annotations
 
 import importlib.util
 import json
+import os
+import re
 import math
 import warnings
 from pathlib import Path
@@ -275,3 +277,72 @@ def test_nozzle_body_test_matches_the_nozzle_sdf():
     assert np.array_equal(inside_body(pts[clear], body), sdf[clear] < 0)
     ev = Injector.from_case(case).events(0.0, 2e-3)
     assert len(ev) > 100 and not inside_body(ev.position, body).any()
+
+
+@pytest.mark.skipif(not Path("/proc").is_dir(), reason="needs Linux /proc")
+def test_kill_group_stops_ranks_that_left_the_process_group():
+    """OpenMPI puts every rank in a process group of its own (observed: mpiexec's group holds
+    mpiexec alone), so killing the job's process group would orphan the ranks. The launcher
+    kills by session instead. Here a stand-in 'mpiexec' (a shell, session leader) starts a
+    'rank' that moves to its own process group and ignores SIGTERM; after _kill_group no
+    process of the session is left (exact: the /proc scan finds none)."""
+    import subprocess
+    import sys
+    import time
+
+    rank = ("import os, signal, time; os.setpgid(0, 0); "
+            "signal.signal(signal.SIGTERM, signal.SIG_IGN); time.sleep(60)")
+    proc = subprocess.Popen(["sh", "-c", f'"{sys.executable}" -c "{rank}" & wait'],
+                            start_new_session=True)
+    def groups():
+        return {os.getpgid(p) for p in stack.session_processes(proc.pid)}
+
+    t_end = time.monotonic() + 10
+    while len(groups()) < 2 and time.monotonic() < t_end:   # until the rank has moved
+        time.sleep(0.05)
+    assert len(stack.session_processes(proc.pid)) == 2
+    assert len(groups()) == 2                   # the rank is in a group of its own
+    stack._kill_group(proc)
+    assert stack.session_processes(proc.pid) == {}
+
+
+def test_gas_sampler_is_exact_for_a_linear_field(tmp_path, small_case):
+    """The map of OpenFOAM's block-mesh cell values onto the native grid (results.GasSampler)
+    is trilinear between block cell centres, so a linear field u = A x + b is reproduced exactly
+    (round-off, 1e-12 relative) at every native cell centre inside the hull of the block
+    centres; outside it the value is held constant (no extrapolation). With a nozzle cut
+    (fluid_cells.npy) the cut cells take their nearest fluid cell's value: a constant field
+    stays constant to round-off (a few ulp)."""
+    from powderstream.backends.yade_openfoam.results import GasSampler
+    from powderstream.backends.yade_openfoam.translation import grid_nodes
+
+    x, y, z = grid_nodes(small_case)
+    zz, yy, xx = np.meshgrid(*[0.5 * (a[1:] + a[:-1]) for a in (z, y, x)], indexing="ij")
+    a_mat = np.array([[1.0, 2.0, -3.0], [0.5, -1.0, 4.0], [2.0, 0.0, 1.0]]) * 1e3   # [1/s]
+    b = np.array([1.0, -2.0, 0.5])
+    centres = np.stack([xx.ravel(), yy.ravel(), zz.ravel()], axis=1)
+    s = GasSampler(small_case, tmp_path)          # no fluid_cells.npy: every block cell
+    got = s.sample(centres @ a_mat.T + b).reshape(-1, 3)
+    pts = s.grid.cell_centre_points().reshape(-1, 3)
+    inside = np.all((pts >= centres.min(axis=0)) & (pts <= centres.max(axis=0)), axis=1)
+    assert inside.sum() > 0.5 * len(pts)
+    want = pts @ a_mat.T + b
+    assert np.max(np.abs(got[inside] - want[inside])) <= 1e-12 * np.abs(want).max()
+    fluid = np.nonzero(centres[:, 2] > 0.0)[0]    # cut every cell behind the tip face
+    np.save(tmp_path / "fluid_cells.npy", fluid)
+    s2 = GasSampler(small_case, tmp_path)
+    const = s2.sample(np.tile([3.0, -1.0, 7.0], (len(fluid), 1)))
+    # interpolation weights sum to 1 up to round-off: a few ulp
+    assert np.max(np.abs(const.reshape(-1, 3) - [3.0, -1.0, 7.0])) <= 8 * np.spacing(7.0)
+
+
+@pytest.mark.parametrize("scheme,expect", [("limited", "Gauss vanLeer"), ("linear", "Gauss linear")])
+def test_convection_scheme_is_the_native_one(tmp_path, small_case, scheme, expect):
+    """cfd.convection maps to the same scheme on the OpenFOAM side: the native 'limited' is van
+    Leer's TVD limiter (cpp/cfd/flow.hpp), OpenFOAM's 'vanLeer' limitedScheme; 'linear' is
+    central differencing on both, so the two backends discretise the same equations."""
+    case = small_case.model_copy(deep=True)
+    case.cfd.convection = scheme
+    translation.translate(case, tmp_path / scheme)
+    text = (tmp_path / scheme / "system" / "fvSchemes").read_text()
+    assert re.search(r"div\(phi,U\)\s+" + expect.replace(" ", r"\s+") + ";", text)

@@ -55,7 +55,7 @@ def test_contract_defaults_in_si():
     g = d.grid
     assert (g.spacing, g.grading, g.coarse_spacing, g.growth) == (pytest.approx(0.25e-3), "uniform", pytest.approx(0.75e-3), 1.1)
     assert (c.dem.contact_law, c.dem.shear_stiffness_ratio, c.dem.timestep_fraction, c.dem.multirate) == ("linear", 0.25, 0.3, True)
-    assert c.dem.flight_step == pytest.approx(1e-6) and c.dem.reduced_youngs_modulus is None
+    assert c.dem.flight_step == pytest.approx(5e-6) and c.dem.reduced_youngs_modulus is None
     f = c.cfd
     assert (f.courant, f.max_timestep, f.piso_correctors, f.pressure_tolerance) == (0.5, 1e-5, 2, 1e-6)
     assert (f.pressure_max_iterations, f.steady_tolerance, f.steady_max_steps, f.reference_pressure) == (500, 1e-5, 20000, 0.0)

@@ -121,6 +121,60 @@ def test_same_thread_count_bitwise_and_threads_close():
     assert np.abs(out[0] - out[2]).max() < 1e-9
 
 
+def test_threaded_paths_bitwise_and_close_above_the_omp_threshold():
+    """The same determinism on a grid above the OpenMP threshold (kOmpMinCells = 32768, so the
+    threaded code runs: the plane wavefronts of the multigrid smoother and of the CG direction
+    pass with one barrier per plane, the vectorised momentum rows split among threads): a box of
+    40 x 32 x 32 cells with a solid block, free sides in x and limited convection. Two runs on
+    2 threads are bit-identical; 1 vs 2 threads agree to 1e-8 of the peak speed (the double
+    reductions of CG are summed in another order; pressure tolerance 1e-10)."""
+    g = Grid.uniform((0, 0, 0), (1.25, 1, 1), (40, 32, 32))
+    solid = np.zeros(g.shape, bool)
+    solid[10:20, 12:20, 14:22] = True
+    out = []
+    for threads in (2, 2, 1):
+        _common.set_threads(threads)
+        s = FlowSolver(g, 0.01, wall_velocity={"y+": (1.0, 0.0, 0.0)}, solid=solid,
+                       boundaries={"x-": "free", "x+": "free"}, max_timestep=0.05,
+                       pressure_tolerance=1e-10)
+        for _ in range(4):
+            s.step()
+        out.append((np.array(s.u), np.array(s.v), np.array(s.w), np.array(s.p)))
+    _common.set_threads(1)
+    for a, b in zip(out[0], out[1]):
+        assert np.array_equal(a, b)
+    peak = max(np.abs(a).max() for a in out[0][:3])
+    for a, b in zip(out[0][:3], out[2][:3]):
+        assert np.abs(a - b).max() < 1e-8 * peak
+
+
+def test_profile_accounts_for_the_step():
+    """The profiling timers behind the breakdown in benchmarks/cfd/results/icofoam.md (CPU time
+    of the calling thread): the phases of step() are disjoint, so they sum to at most the step
+    time and (the rest is bookkeeping between the timers) to at least 70 % of it; the parts of
+    the pressure solve sum to at most its time; the iteration count equals the StepInfo sums;
+    reset_profile() zeroes everything."""
+    s = _cavity(16)
+    s.step()
+    f = s._flow
+    f.reset_profile()
+    its = 0
+    for _ in range(3):
+        its += sum(s.step().iterations)
+    p = f.profile()
+    assert p["steps"] == 3 and p["pressure_iterations"] == its and p["pressure_solves"] == 6
+    phases = ["copy_state", "boundary", "forces", "momentum", "rhs", "pressure", "correct", "guard"]
+    assert all(p[k] >= 0.0 for k in phases + ["ghosts"])
+    total = sum(p[k] for k in phases)
+    assert 0.7 * p["total"] <= total <= p["total"] * (1 + 1e-9)
+    assert p["ghosts"] <= p["correct"]
+    assert p["pressure_vcycle"] + p["pressure_cg_apply"] + p["pressure_cg_vector"] <= p["pressure"]
+    assert p["pressure_smooth"] + p["pressure_restrict"] + p["pressure_coarsest"] <= p["pressure_vcycle"]
+    assert len(p["pressure_levels"]) == f.pressure_levels()
+    f.reset_profile()
+    assert f.profile()["total"] == 0.0 and f.profile()["steps"] == 0
+
+
 def test_save_load_continues_identically(tmp_path):
     """A saved and reloaded state continues bit for bit like the uninterrupted run (with the
     automatic step, whose hysteresis state is part of the saved state)."""

@@ -186,14 +186,14 @@ def test_deposit_momentum_bookkeeping_and_determinism(graded_grid, mode):
     """Exact momentum bookkeeping of the reaction (paper eq. 4, f = -F/(V_c rho_f)):
     sum_c f_c V_c rho_f = -sum_p F_p scale_p. Tolerance 1e-14 relative to sum |F| (round-off of
     one division and one multiplication per contribution, summed). The result is bit-identical for
-    1 and 2 threads (fixed summation order per cell), and with solid cells present no force lands in
-    a solid cell."""
+    1 and 2 threads (fixed summation order per cell: the deposit adds in particle order on one
+    thread whatever the team size), and with solid cells present no force lands in a solid cell."""
     rng = np.random.default_rng(6)
     nz, ny, nx = (len(f) - 1 for f in graded_grid[::-1])
     solid = np.zeros((nz, ny, nx), bool)
     solid[0, :2, :3] = True
     cp = Coupler(*graded_grid, solid=solid, density=1.66, viscosity=2.23e-5, deposit=mode)
-    n = 20000  # above the kernels' parallel threshold (8192), so 2 threads really split the work
+    n = 20000  # many blocks of the kernel, and above the exchange's parallel threshold (8192)
     pts = np.array([f[0] + (f[-1] - f[0]) * rng.random(n) for f in graded_grid]).T
     F = rng.normal(size=(n, 3)) * 1e-6
     scale = rng.random(n)

@@ -85,30 +85,33 @@ def test_multirate_chain_newton_cradle():
     assert abs(v[2] / 10 - 1) < 5e-3 and abs(v[0]) < 5e-2 and abs(v[1]) < 5e-2
 
 
+def stream_with_insertions(law: str, mr: bool, flight_step: float = 1e-6) -> System:
+    """25 insertion spots 120 um apart, each emitting every 12.5 us at >= 8 m/s (no particle
+    inserted overlapping another, what the Injector guarantees), through a box with an absorbing
+    substrate and three recording planes, advanced 100 us."""
+    rng = np.random.default_rng(7)
+    s = System(law, gravity=(0, 0, 9.81), flight_step=flight_step)
+    s.add_material(Material(restitution=1.0 if law == "linear" else 0.8, **STEEL))
+    s.set_domain((-4e-4, -4e-4, -1e-4), (4e-4, 4e-4, 2e-3))
+    s.add_plane((0, 0, 1.2e-3), (0, 0, -1), name="substrate", absorbing=True)
+    s.set_planes([0.3e-3, 0.6e-3, 0.9e-3])
+    gx, gy = np.meshgrid(np.arange(5) * 1.2e-4 - 2.4e-4, np.arange(5) * 1.2e-4 - 2.4e-4)
+    spots = np.column_stack([gx.ravel(), gy.ravel(), np.zeros(25)])
+    k = np.arange(200)
+    t = (k // 25) * 12.5e-6 + rng.uniform(0, 2e-6, 200)
+    x = spots[k % 25]
+    v = np.column_stack([rng.normal(0, 3, 200), rng.normal(0, 3, 200), rng.uniform(8, 25, 200)])
+    s.schedule_insertions(t, x, v, rng.uniform(22.5e-6, 40e-6, 200))
+    s.advance(100e-6, multirate=mr)
+    return s
+
+
 @pytest.mark.parametrize("law", ["linear", "hertz_mindlin"])
 def test_multirate_equals_global_with_insertion_and_removal(law):
     """A scheduled stream through a box with an absorbing substrate: insertion times, removals
     per boundary, crossings and collisions identical in both modes (module tolerance 1e-4 for
     the collision chains of 100 us; crossing times to 1e-4, their median to 1e-10)."""
-    out = []
-    for mr in (False, True):
-        rng = np.random.default_rng(7)
-        s = System(law, gravity=(0, 0, 9.81), flight_step=1e-6)
-        s.add_material(Material(restitution=1.0 if law == "linear" else 0.8, **STEEL))
-        s.set_domain((-4e-4, -4e-4, -1e-4), (4e-4, 4e-4, 2e-3))
-        s.add_plane((0, 0, 1.2e-3), (0, 0, -1), name="substrate", absorbing=True)
-        s.set_planes([0.3e-3, 0.6e-3, 0.9e-3])
-        # 25 insertion spots 120 um apart, each emitting every 12.5 us at >= 8 m/s, so that no
-        # particle is inserted overlapping another (what the Injector guarantees)
-        gx, gy = np.meshgrid(np.arange(5) * 1.2e-4 - 2.4e-4, np.arange(5) * 1.2e-4 - 2.4e-4)
-        spots = np.column_stack([gx.ravel(), gy.ravel(), np.zeros(25)])
-        k = np.arange(200)
-        t = (k // 25) * 12.5e-6 + rng.uniform(0, 2e-6, 200)
-        x = spots[k % 25]
-        v = np.column_stack([rng.normal(0, 3, 200), rng.normal(0, 3, 200), rng.uniform(8, 25, 200)])
-        s.schedule_insertions(t, x, v, rng.uniform(22.5e-6, 40e-6, 200))
-        s.advance(100e-6, multirate=mr)
-        out.append(s)
+    out = [stream_with_insertions(law, mr) for mr in (False, True)]
     a, b = out
     compare(a, b, min_events=30, tol=1e-4)
     ma, mb = a.mass_balance(), b.mass_balance()

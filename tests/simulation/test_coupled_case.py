@@ -366,3 +366,28 @@ def test_cli_run_from_saved_steady_state(steady, tmp_path):
     r2 = CliRunner().invoke(app, ["run", str(case_file), "-o", str(tmp_path / "o2"),
                                   "--steady-state", str(tmp_path / "missing.npz")])
     assert r2.exit_code == 2 and "--steady-state" in r2.output
+
+
+def test_finished_run_continued_to_later_end_time_equals_uninterrupted(steady, tmp_path):
+    """A *finished* run continued with a later end time (`powderstream run CASE --resume DIR
+    --end-time T2`) gives the results of one uninterrupted run to T2, bit for bit (same thread
+    count). The end time of the first run (0.55 ms) is not on the 0.1 ms chunk grid, so its last
+    coupled step was cut at the end time; the run therefore keeps a checkpoint at the last chunk
+    end at or before its end time (here the only one: no periodic checkpoints), and the
+    continuation replays the cut part with the uncut steps of the longer run."""
+    import h5py
+
+    case = toy_case(run__end_time=1.2e-3, outputs__checkpoint_interval=1.0)
+    s_full = run_coupled(case, tmp_path / "full", steady_state=steady, progress=False)
+    part = tmp_path / "part"
+    s1 = run_coupled(case, part, end_time=0.55e-3, steady_state=steady, progress=False)
+    assert s1["status"] == "completed" and (part / "checkpoint.npz").is_file()
+    s_res = run_coupled(case, part, resume=True, progress=False)
+    assert s_res["status"] == "completed" and s_res["end_time"] == s_full["end_time"]
+    for k in ("mass_balance", "collisions", "coupling"):
+        assert s_res[k] == s_full[k], k
+    with h5py.File(tmp_path / "full" / "crossings.h5") as a, h5py.File(part / "crossings.h5") as b:
+        assert len(a["time"]) > 0
+        for name in a:
+            if isinstance(a[name], h5py.Dataset):
+                assert np.array_equal(a[name][()], b[name][()]), name

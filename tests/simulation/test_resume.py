@@ -65,6 +65,18 @@ def test_ballistic_resume_equals_uninterrupted(tmp_path):
     _assert_same_results(tmp_path / "full", tmp_path / "part")
 
 
+def test_ballistic_finished_run_continued_to_later_end_time(tmp_path):
+    """A finished run to 1.05 ms (its last 0.1 ms chunk cut by the end time) continued with
+    --resume to 2 ms equals the straight 2 ms run bit for bit: the run keeps a checkpoint at its
+    last whole chunk (1.0 ms) and the continuation replays the cut chunk whole."""
+    case = _ballistic(outputs__checkpoint_interval=1.0)
+    run_case(case, tmp_path / "full")
+    run_case(case, tmp_path / "part", end_time=1.05e-3)
+    s_res = run_case(case, tmp_path / "part", resume=True)
+    assert s_res["mass_balance"]["exact"] and s_res["status"] == "completed"
+    _assert_same_results(tmp_path / "full", tmp_path / "part")
+
+
 def test_resume_refuses_missing_or_foreign_checkpoint(tmp_path):
     """--resume on a folder without checkpoint, or with the checkpoint of another case, is a
     CaseError naming 'resume' (never a silent restart or a mixed run)."""

@@ -605,7 +605,7 @@ class DEMSpec(Section):
     multirate: bool = Field(
         True, description="large flight step for particles far from any contact (DESIGN 3)"
     )
-    flight_step: Q("s", display="us", gt=0, le=1.0, help="upper bound of the large (flight) step") = "1 us"
+    flight_step: Q("s", display="us", gt=0, le=1.0, help="upper bound of the large (flight) step (5 us: fastest measured for 20-50 g/min)") = "5 us"
     reduced_youngs_modulus: Q(
         "Pa", display="GPa", gt=0, le=2e12,
         help="explicit opt-in to a softer E for the contact stiffness (logged as a warning); "
@@ -624,6 +624,12 @@ class CFDSpec(Section):
     pressure_max_iterations: Int(ge=1, le=100000, help="iteration limit of the pressure solve") = 500
     steady_tolerance: Dimless(gt=0, lt=1, help="steady gas state: relative change per step to stop") = 1e-5
     steady_max_steps: Int(ge=0, le=10_000_000, help="steady gas state: step limit (0 = no steady start)") = 20000
+    steady_start_coarsening: Dimless(
+        ge=1, le=4,
+        help="steady gas state: grid sequencing, the first two of the three flow-through times on a grid "
+        "this many times coarser (at most: reduced to keep 4 cells across each outlet), the last on the "
+        "case grid; 1 = all on the case grid",
+    ) = 1.5
     convection: Literal["limited", "linear"] = Field(
         "limited",
         description="gas convection scheme: 'limited' (van Leer TVD, bounded, courant <= 0.5; nozzle "

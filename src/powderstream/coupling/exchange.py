@@ -92,6 +92,8 @@ class Coupler:
         self.deposit_mode = deposit
         #: [N] sum f V_c rho_f of the last deposit (the force it adds to the gas)
         self.last_deposited = np.zeros(3)
+        #: particles with a non-finite drag in the last exchange (NaN or inf)
+        self.last_nonfinite = 0
         nz, ny, nx = self.shape
         dx, dy, dz = (np.diff(f) for f in self.faces)
         #: (nz, ny, nx) [m^3] cell volumes
@@ -133,16 +135,20 @@ class Coupler:
         re = np.empty(n)
         uf = np.empty((n, 3))
         grad = np.empty((n, 3, 3)) if gradient else None
-        self._mesh.exchange(_field(u), _field(v), _field(w), pos, vel, d, self.density, self.viscosity,
-                            self.drag, force, re, uf, grad)
+        self.last_nonfinite = int(self._mesh.exchange(_field(u), _field(v), _field(w), pos, vel, d, self.density,
+                                                      self.viscosity, self.drag, force, re, uf, grad))
         return ExchangeResult(force, re, uf, grad)
 
     def exchange_into(self, u, v, w, positions, velocities, diameters, out: ExchangeResult) -> ExchangeResult:
         """As :meth:`exchange`, writing into the arrays of ``out`` (reused between steps: no
-        allocation, no page faults on fresh memory). ``out.fluid_velocity``/``gradient`` may be None."""
-        self._mesh.exchange(_field(u), _field(v), _field(w), _points(positions), _points(velocities),
-                            np.ascontiguousarray(diameters, dtype=np.float64).reshape(-1), self.density,
-                            self.viscosity, self.drag, out.force, out.re, out.fluid_velocity, out.gradient)
+        allocation, no page faults on fresh memory). ``out.fluid_velocity``/``gradient`` may be None
+        (the gradient costs ~40 % more and no drag law uses it; the fluid velocity is optional too).
+        :attr:`last_nonfinite` is the number of particles whose force came out NaN or inf (counted
+        by the kernel, so the caller need not scan the forces)."""
+        self.last_nonfinite = int(self._mesh.exchange(
+            _field(u), _field(v), _field(w), _points(positions), _points(velocities),
+            np.ascontiguousarray(diameters, dtype=np.float64).reshape(-1), self.density,
+            self.viscosity, self.drag, out.force, out.re, out.fluid_velocity, out.gradient))
         return out
 
     def deposit(self, positions, forces, body_force: np.ndarray, *, scale=None) -> tuple[int, np.ndarray]:

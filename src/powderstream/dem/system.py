@@ -138,7 +138,7 @@ class System:
     dt : contact step h [s]; default: ``timestep_fraction`` x min r sqrt(rho/E) over the
         particles present or scheduled at the first :meth:`advance` (or ``r_min`` if given).
     timestep_fraction : (0, 1], default 0.3.
-    flight_step : upper bound of the flight step H [s] (default 1 us); H = floor(bound/h) h.
+    flight_step : upper bound of the flight step H [s] (default 5 us, as the case); H = floor(bound/h) h.
     multirate : default stepping mode of :meth:`advance`.
     skin : Verlet-list skin of the global mode [m] (default 0.2 r_max of the first advance).
     max_overlap : overlap / smaller radius at which the run stops as unstable (default 0.05).
@@ -154,7 +154,7 @@ class System:
         gravity: Sequence[float] = (0.0, 0.0, 9.81),
         dt: float | None = None,
         timestep_fraction: float = 0.3,
-        flight_step: float = 1e-6,
+        flight_step: float = 5e-6,
         shear_stiffness_ratio: float = 0.25,
         multirate: bool = True,
         skin: float | None = None,
@@ -326,8 +326,11 @@ class System:
         self, times: Any, positions: Any, velocities: Any, radii: Any, *, material: int = 0
     ) -> None:
         """Queue insertions at absolute times [s] (e.g. ``Injector.events``). A particle enters at
-        the first flight-interval boundary at or after its time, moved there by the exact free
-        flight under gravity (< one flight step H, in both stepping modes alike)."""
+        the first contact step at or after its time, moved there by the exact free flight under
+        gravity (< one contact step h), in both stepping modes alike (the multi-rate run places a
+        particle that provably touches nothing before its interval ends at the interval end by
+        the same free flight). An overlap at insertion is never kept: the sphere is moved out to
+        touching distance (``stats()["insertion_particle_fixes"]``, ``"insertion_wall_fixes"``)."""
         r, mat = self._check_particles(radii, material)
         n = r.size
         t = np.ascontiguousarray(np.asarray(times, dtype=float).ravel())

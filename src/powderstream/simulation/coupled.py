@@ -9,7 +9,8 @@ One CFD step of length dt, in the order of DESIGN section 5:
    FoamCoupling: the force of the step start acts for the whole step; the error this lag causes
    is first order in dt/tau_p and is bounded in tests/simulation/test_relaxation.py). The DEM is
    multi-rate inside the step (flight step H, contact step h); dt is a whole number of flight
-   intervals so the two clocks stay equal exactly (integer DEM step counter);
+   intervals when the gas step allows one, else a whole number of contact steps, so the two
+   clocks stay equal exactly (integer DEM step counter);
 3. **reaction**: ``f = -F_p / (V_c rho_f)`` [m/s^2] (paper eq. 4) into the CFD body force,
    averaged over the sub-steps of the step by the trapezoidal rule in position: half at the
    particle's position at the step start, half at its position at the end (a particle that left
@@ -17,7 +18,7 @@ One CFD step of length dt, in the order of DESIGN section 5:
    impulse given to the gas equals the impulse the DEM gave the particle exactly);
 4. **CFD step** with that body force.
 
-Particles inserted during a step (the DEM inserts at flight-interval boundaries) feel no drag
+Particles inserted during a step (the DEM inserts each at its exact contact step) feel no drag
 until the next exchange, at most one CFD step (~5 us against response times tau_p > 10 ms of
 45-106 um powder); they are not in the step's exchange, so the bookkeeping stays exact.
 
@@ -177,9 +178,12 @@ class CoupledStepper:
             felt[k[ok]] = np.clip(np.rint((removals["time"][ok] - t0) / h) / nsteps, 0.0, 1.0)
         if n:
             self.impulse_particles += dt * (force * felt[:, None]).sum(axis=0)
+        if sw["reaction"]:
+            # the previous step's reaction (only the cells it wrote); also when no particle is in
+            # flight now, else the reaction of particles that have left would still act on the gas
+            self.coupler.clear(self.flow.body_force)
         if sw["reaction"] and n:
             bf = self.flow.body_force
-            self.coupler.clear(bf)  # the previous step's reaction (only the cells it wrote)
             ids1 = dem.ids()
             pos1 = dem.positions()
             j = _match(ids, ids1)  # index in the end state of each exchanged particle, or -1

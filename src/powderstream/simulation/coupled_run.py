@@ -13,10 +13,11 @@ time (a whole number of DEM flight intervals)::
                (.vtr + .pvd) every outputs.field_interval; recorders only read the state
     checkpoint every outputs.checkpoint_interval (and the last good one is kept on failure)
 
-The gas starts from its steady state without powder (``FlowSolver.run_steady``), cached in the
-output folder as ``gas_steady.npz`` together with a fingerprint of the case sections it depends
-on; ``steady_state=`` loads one computed before (e.g. the ``gas_steady.npz`` of an earlier run of
-the same nozzle and grid).
+The gas starts from its steady state without powder (:func:`powderstream.cfd.steady_start`: two
+flow-through times on a coarser grid, mapped and projected onto the case grid, one more there;
+``cfd.steady_start_coarsening``), cached in the output folder as ``gas_steady.npz`` together
+with a fingerprint of the case sections it depends on; ``steady_state=`` loads one computed
+before (e.g. the ``gas_steady.npz`` of an earlier run of the same nozzle and grid).
 
 Output folder: ``summary.json``, ``crossings.h5``, ``collisions.npz``, ``removals.npz``,
 ``run.log``, ``particles/`` (.vtp series + particles.pvd), ``gas/`` (.vtr series + gas.pvd),
@@ -231,41 +232,54 @@ class CoupledSimulation:
             self.flow.load_fields(d)
             self.steady_info = {"source": str(src), "steps": int(d["steady_steps"]) if "steady_steps" in d else None,
                                 "converged": bool(d["steady_converged"]) if "steady_converged" in d else None}
+            if "steady_info" in d:  # the record of the start that computed it (grid sequencing, times)
+                self.steady_info["computed"] = json.loads(str(d["steady_info"]))
         else:
             cfd = self.case.cfd
-            log.info("steady gas start: up to %d PISO steps to a change per step < %.3g (%d cells)",
-                     cfd.steady_max_steps, cfd.steady_tolerance, self.flow.grid.cells)
+            from ..cfd.steady import sequencing_factor, steady_start
+
+            bound = self.flow.steady_max_time
+            log.info("steady gas start: up to %d PISO steps per grid to a change per step < %.3g, at most "
+                     "%.4g ms of gas (%d cells, grid sequencing %.3gx)", cfd.steady_max_steps,
+                     cfd.steady_tolerance, (bound or 0.0) * 1e3, self.flow.grid.cells, sequencing_factor(self.case))
 
             bar = None
-            if self.show_progress:
+            if self.show_progress and bound:
                 from tqdm import tqdm
 
-                bar = tqdm(total=cfd.steady_max_steps, unit="step", desc="steady gas start", dynamic_ncols=True)
+                bar = tqdm(total=round(bound * 1e3, 4), unit="ms", desc="steady gas start (gas alone)",
+                           bar_format="{l_bar}{bar}| {n:.3f}/{total:.3f} ms [{elapsed}<{remaining}{postfix}]",
+                           dynamic_ncols=True)
+            gas_t = [0.0]
 
             def report(n, info):
-                if bar is not None:
-                    bar.update(1)
-                    if n % 20 == 0:
-                        bar.set_postfix(change=f"{info.change:.2e}", target=f"{cfd.steady_tolerance:.0e}")
+                gas_t[0] += info.dt
+                if bar is not None and n % 5 == 0:
+                    bar.n = round(min(gas_t[0], bound) * 1e3, 4)
+                    bar.set_postfix(change=f"{info.change:.2e}", target=f"{cfd.steady_tolerance:.0e}", refresh=False)
+                    bar.refresh()
                 if n % 100 == 0:
-                    log.info("steady gas start: step %d, t = %.4g ms, change %.3g", n, self.flow.time * 1e3,
+                    log.info("steady gas start: step %d, %.4g ms of gas, change %.3g", n, gas_t[0] * 1e3,
                              info.change)
 
             try:
-                res = self.flow.run_steady(tolerance=cfd.steady_tolerance, max_steps=cfd.steady_max_steps,
-                                           callback=report)
+                _, res = steady_start(self.case, None, report, solver=self.flow)
             finally:
                 if bar is not None:
                     bar.close()
             if not res.converged:
-                log.warning("steady gas start: not converged after %d steps (change %.3g > %.3g); "
+                log.warning("steady gas start: not converged after %d steps (change %.3g > %.3g, %s); "
                             "the coupled run starts from the last state", res.steps, res.change,
-                            cfd.steady_tolerance)
+                            cfd.steady_tolerance, res.reason)
             self.steady_info = {"source": "computed", "steps": res.steps, "converged": res.converged,
-                                "change": res.change}
+                                "change": res.change, "reason": res.reason, "gas_time": res.time}
+            seq = getattr(self.flow, "steady_sequence", None)
+            if seq is not None:
+                self.steady_info["grid_sequencing"] = seq
             state = self.flow.state()
             np.savez(cache, fingerprint=np.array(fp), steady_steps=np.array(res.steps),
-                     steady_converged=np.array(res.converged), **state)
+                     steady_converged=np.array(res.converged), steady_info=np.array(json.dumps(self.steady_info)),
+                     **state)
         # the coupled clock starts at 0 with the powder
         self.flow.time = 0.0
         self.flow.body_force[...] = 0.0
@@ -280,6 +294,7 @@ class CoupledSimulation:
         """Advance to ``t_end`` [s] (rounded to whole DEM steps)."""
         h = self.core.h
         k_end = int(round(t_end / h))
+        k_grid_end = (k_end // self.chunk_steps) * self.chunk_steps  # last chunk end <= the end
         bar = self._progress_bar(t_end)
         wall0 = _time.perf_counter()
         stop = DeferredInterrupt()
@@ -312,13 +327,25 @@ class CoupledSimulation:
                 else:
                     log.debug("t = %.4g ms, %d particles, %d collisions", self.time * 1e3, self.core.n,
                               self.rec.collisions_so_far)
-                if self.time >= self.next_checkpoint * (1 - 1e-12):
+                # Checkpoints lie on the chunk grid only: a chunk cut short by the end time ends
+                # with a cut coupled step that a longer run does not take, so a state there cannot
+                # be continued to a later end time as that run would be. The last grid point at or
+                # before the end always gets one: a finished run can be continued (--resume with a
+                # later --end-time) bit for bit, replaying at most the cut chunk.
+                on_grid = self.core.step % self.chunk_steps == 0
+                wrote = False
+                if on_grid and self.time >= self.next_checkpoint * (1 - 1e-12):
                     while self.next_checkpoint <= self.time * (1 + 1e-12):
                         self.next_checkpoint += self.case.outputs.checkpoint_interval
                     self.write_checkpoint()
-                if stop.requested:  # Ctrl-C: stop here, at a consistent state, with a checkpoint
+                    wrote = True
+                if on_grid and not wrote and self.core.step == k_grid_end:
                     self.write_checkpoint()
-                    self.interrupt_checkpointed = True
+                    wrote = True
+                if stop.requested:  # Ctrl-C: stop here, at a consistent state, with a checkpoint
+                    if on_grid and not wrote:
+                        self.write_checkpoint()
+                    self.interrupt_checkpointed = on_grid
                     raise KeyboardInterrupt
         finally:
             stop.__exit__()

@@ -178,16 +178,27 @@ class Simulation:
             self.timers["recorders"] = self.timers.get("recorders", 0.0) + clock() - c0
             if self.progress is not None:
                 self.progress(t1, t_end, self.system.n)
+            # a whole chunk: on the grid t0 + n chunk that a longer run cuts too (a chunk cut by
+            # the end time is not: checkpoints lie on the grid, see coupled_run.run)
+            whole = t1 == t + self.chunk
             t = t1
             self.t = t
             if self.checkpoint is not None:
-                if t >= self.next_checkpoint * (1 - 1e-12):
+                wrote = False
+                if whole and t >= self.next_checkpoint * (1 - 1e-12):
                     while self.next_checkpoint <= t * (1 + 1e-12):
                         self.next_checkpoint += self.checkpoint_interval
                     self.checkpoint(self)
-                if stop.requested:
+                    wrote = True
+                if whole and not wrote and t + self.chunk > t_end:
+                    # the last grid point at or before the end: a finished run can be continued
+                    # to a later end time bit for bit (replaying at most the cut chunk)
                     self.checkpoint(self)
-                    self.interrupt_checkpointed = True
+                    wrote = True
+                if stop.requested:
+                    if whole and not wrote:
+                        self.checkpoint(self)
+                    self.interrupt_checkpointed = whole
                     raise KeyboardInterrupt
 
 
@@ -218,10 +229,10 @@ def run_case(case: Any, output_dir: str | Path, *, end_time: float | None = None
     state to start from). ``resume=True`` continues from ``output_dir/checkpoint.npz``: the result
     equals the uninterrupted run's bit for bit (same thread count) when the checkpoint was written
     during that run (periodic, Ctrl-C, or the last one before a kill). Continuing a *finished*
-    run to a later ``end_time`` starts from its last checkpoint; it reproduces the longer run
-    exactly when that checkpoint lies on the longer run's chunk grid (ballistic: when the end time
-    is a whole number of 0.1 ms chunks; coupled: not in general, the last coupled step is cut at
-    the end time).
+    run to a later ``end_time`` starts from its last checkpoint, which lies on the chunk grid of
+    the loop (0.1 ms chunks from the start): every run writes one at the last grid point at or
+    before its end time, so the continuation replays the chunk that the end time cut and equals
+    the longer uninterrupted run bit for bit (same thread count).
     """
     if case.run.backend == "yade-openfoam":
         # the paper's own stack over MPI (issue 7); its own launcher, same Case, same summary form

@@ -89,7 +89,8 @@ def run(
     OpenMP threads instead. The OpenFOAM case and YADE input are in
     ``output_dir/yade-openfoam/``; its logs are ``log.mesh`` and ``log.run``. A failing run
     raises :class:`~powderstream.errors.SimulationError` after all ranks are stopped and the
-    partial results are mapped (``summary.json`` has ``"complete": false``).
+    partial results are mapped (``summary.json`` has ``"status": "failed"``). The output folder
+    holds the native backend's result files (:mod:`.results`).
 
     ``gas_start``: before the coupled run, the gas alone is advanced from rest for one
     flow-through time of the jets ((z_max - z_min) / slowest outlet speed, at most
@@ -99,9 +100,16 @@ def run(
     if isinstance(fluid_ranks, bool) or not isinstance(fluid_ranks, int) or fluid_ranks < 1:
         raise CaseError("fluid_ranks", fluid_ranks, "must be an integer >= 1")
     if dem_ranks != 1:
+        # Debian's YADE has the MPI parts (yade.mpy, FoamCoupling.couplingModeParallel), but
+        # powderstreamFoam speaks only the serial protocol; the parallel one (mesh boxes, tag
+        # 1001; per-subdomain particle lists and found/not-found replies, tags 1002-1004;
+        # time steps, 1050/1060) and a yade.mpy subdomain driver are not implemented
+        # (docs/backends/yade-openfoam.md, "Parallel YADE").
         raise CaseError("dem_ranks", dem_ranks,
-                        "the yade-openfoam backend runs YADE as one MPI rank (FoamCoupling's "
-                        "serial mode); use dem_threads for YADE's OpenMP threads")
+                        "accepted value: 1. The yade-openfoam backend runs YADE as one MPI rank "
+                        "(FoamCoupling's serial mode): powderstreamFoam does not implement "
+                        "FoamCoupling's parallel-YADE protocol. Use dem_threads (--dem-threads) "
+                        "for YADE's OpenMP threads and fluid_ranks for OpenFOAM ranks")
     if isinstance(dem_threads, bool) or not isinstance(dem_threads, int) or dem_threads < 1:
         raise CaseError("dem_threads", dem_threads, "must be an integer >= 1")
     stack = find_stack(prefix)
@@ -111,14 +119,20 @@ def run(
         if not force:
             raise PowderstreamError(f"{case_dir} exists: choose another output folder or force=True")
         shutil.rmtree(case_dir)
+    import time as _time
+
+    t0 = _time.perf_counter()
     tr = translate(case, case_dir, fluid_ranks=fluid_ranks, end_time=end_time)
+    t1 = _time.perf_counter()
     mesh = build_mesh(tr.foam, case_dir, stack.utility_environment())
     (case_dir / "mesh.json").write_text(json.dumps(mesh, indent=1))
+    t2 = _time.perf_counter()
     settle = _settle_gas(case, tr, stack, case_dir, fluid_ranks, timeout) if gas_start else None
     cmd = mpmd_command(stack, Path("yade") / "yade_driver.py", fluid_ranks, dem_threads)
     meta = {"versions": {"openfoam": stack.openfoam_version, "yade": stack.yade_version},
             "command": " ".join(cmd), "translation": tr.summary(), "mesh": mesh,
-            "fluid_ranks": fluid_ranks, "dem_threads": dem_threads, "gas_start": settle}
+            "fluid_ranks": fluid_ranks, "dem_threads": dem_threads, "gas_start": settle,
+            "setup_time": {"translation": t1 - t0, "mesh": t2 - t1}}
 
     bar = None
     report = None
@@ -137,12 +151,16 @@ def run(
         except ImportError:      # tqdm is a dependency; plain lines if it is missing
             def report(t: float, it: int, of: int, n: int) -> None:
                 print(f"t = {t:.4g} s, DEM iteration {it}/{of}, {n} particles", flush=True)
+    message = None
     try:
         wall = run_mpmd(cmd, case_dir, stack.environment(), case_dir / "log.run",
                         timeout=timeout, progress=report)
         meta["wall_s"] = wall
+    except BaseException as exc:  # the results so far are still mapped, then it propagates
+        message = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        raise
     finally:
         if bar is not None:
             bar.close()
-        summary = collect(out, case_dir, meta=meta)
+        summary = collect(out, case_dir, case, meta=meta, message=message)
     return summary

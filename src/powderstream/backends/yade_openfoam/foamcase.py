@@ -389,6 +389,9 @@ def build_mesh(spec: FoamCaseSpec, case_dir: str | Path, env: dict | None = None
         cells, _ = _centres(d, env, log)
         fluid = np.nonzero(np.asarray(spec.solid_sdf(cells)) >= 0.0)[0]
         _write_set(d / "constant" / "polyMesh" / "sets" / "fluid", "cellSet", "fluid", fluid)
+        # blockMesh cell index (x fastest) of every kept cell, in the subset mesh's order:
+        # the map of the fields back onto the block grid (results.py)
+        np.save(d / "fluid_cells.npy", fluid.astype(np.int64))
         _foam(["subsetMesh", "fluid", "-patch", "nozzle", "-overwrite"], d, env, log)
         report["cells"] = int(len(fluid))
         if spec.outlets:

@@ -9,8 +9,9 @@ missing or mismatched is a :class:`StackError` that names what is wrong and the 
 Launch: ``mpiexec -n 1 yade -n -x yade_driver.py : -n K powderstreamFoam [-parallel]`` in the
 OpenFOAM case folder (YADE first, so it is MPI_COMM_WORLD rank 0). v1912 refuses ``-parallel``
 on one processor, so K = 1 runs the solver serial (it then initialises MPI itself).
-The job runs in its own process group; on an error, a timeout or Ctrl-C the whole group is
-killed (no orphan ranks) and what the ranks wrote so far stays on disk.
+The job runs in its own session; on an error, a timeout or Ctrl-C every process of that
+session (mpiexec and its ranks, which OpenMPI puts in process groups of their own) is stopped,
+so no rank is orphaned, and what the ranks wrote so far stays on disk.
 """
 
 from __future__ import annotations
@@ -190,23 +191,61 @@ def run_mpmd(
     return wall
 
 
+def session_processes(sid: int) -> dict[int, str]:
+    """pid -> command name of the live (non-zombie) processes of session ``sid`` (Linux /proc).
+
+    The job's mpiexec is started as a session leader (``start_new_session``), so the session id
+    is its pid. OpenMPI puts every rank into a process group of its own, so the job's process
+    group holds mpiexec alone; the session holds mpiexec and all its ranks."""
+    out: dict[int, str] = {}
+    proc_dir = Path("/proc")
+    if not proc_dir.is_dir():
+        return out
+    for p in proc_dir.iterdir():
+        if not p.name.isdigit():
+            continue
+        try:
+            stat = (p / "stat").read_text()
+        except OSError:
+            continue
+        # "pid (comm) state ppid pgrp session ...": comm may hold spaces; split after ')'
+        rest = stat[stat.rindex(")") + 2:].split()
+        if len(rest) > 3 and rest[0] != "Z" and int(rest[3]) == sid:
+            out[int(p.name)] = stat[stat.index("(") + 1:stat.rindex(")")]
+    return out
+
+
+def _signal_all(pids, sig) -> None:
+    for pid in pids:
+        try:
+            os.kill(pid, sig)
+        except ProcessLookupError:
+            pass
+
+
 def _kill_group(proc: subprocess.Popen) -> None:
-    """SIGTERM the job's process group (mpiexec forwards it to its ranks), then SIGKILL the
-    group, so that no rank outlives the job."""
-    try:
-        pgid = os.getpgid(proc.pid)
-    except ProcessLookupError:
-        return
-    try:
-        os.killpg(pgid, signal.SIGTERM)
-    except ProcessLookupError:
-        return
-    try:
-        proc.wait(timeout=5.0)
-    except subprocess.TimeoutExpired:
-        pass
-    try:
-        os.killpg(pgid, signal.SIGKILL)
-    except ProcessLookupError:
-        pass
+    """Stop the whole job so that no rank outlives it: SIGTERM to mpiexec (it forwards the signal
+    to its ranks and reports), then, after 5 s, SIGTERM and finally SIGKILL to every process
+    left in the job's session (the ranks are in process groups of their own: killing mpiexec's
+    group alone would orphan them)."""
+    sid = proc.pid
+    if proc.poll() is None:
+        try:
+            os.killpg(os.getpgid(proc.pid), signal.SIGTERM)
+        except ProcessLookupError:
+            pass
+        try:
+            proc.wait(timeout=5.0)
+        except subprocess.TimeoutExpired:
+            pass
+    for sig, grace in ((signal.SIGTERM, 3.0), (signal.SIGKILL, 5.0)):
+        left = session_processes(sid)
+        if not left:
+            break
+        _signal_all(left, sig)
+        t_end = time.monotonic() + grace
+        while session_processes(sid) and time.monotonic() < t_end:
+            time.sleep(0.05)
+    if proc.poll() is None:
+        proc.kill()
     proc.wait()

@@ -9,6 +9,8 @@ The same case as the native backend (DESIGN section 8):
   fixed velocity along the outlet axis with the exact volumetric flow of the case;
 - box faces: free boundaries (totalPressure + pressureInletOutletVelocity); with a substrate
   the box ends at the substrate, a no-slip wall;
+- convection: ``cfd.convection`` ``limited`` (van Leer TVD) -> ``Gauss vanLeer``, ``linear`` ->
+  ``Gauss linear``;
 - CFD step: fixed (the number of exchanges must be known in advance): the Courant limit
   ``cfd.courant`` h_min / u_max (u_max = 1.2 x the fastest outlet mean speed: margin for the
   developing jet) bounded by ``cfd.max_timestep``, rounded down so that the run is an integer
@@ -39,6 +41,10 @@ from .nozzle_body import body_description
 from .yadecase import YadeConfig, dem_step, linear_contact_time, pwave_critical_step
 
 SPEED_MARGIN = 1.2   # u_max = margin x fastest outlet mean speed, for the CFD step [-]
+#: cfd.convection -> OpenFOAM div(phi,U): the native 'limited' scheme is van Leer's TVD limiter
+#: (cpp/cfd/flow.hpp), OpenFOAM's limitedScheme 'vanLeer' (the same limiter, also for vectors);
+#: 'linear' is central differencing on both
+CONVECTION = {"limited": "Gauss vanLeer", "linear": "Gauss linear"}
 
 
 def axis_nodes(lo: float, hi: float, fine: float, coarse: float, growth: float,
@@ -95,6 +101,7 @@ class Translation:
     yade: YadeConfig
     n_events: int
     notes: list[str]
+    n_dropped: int = 0       # particles the injector dropped (crowded outlet), as native
 
     def summary(self) -> dict:
         nx, ny, nz = self.foam.n_cells
@@ -102,7 +109,8 @@ class Translation:
                 "dt_cfd_s": self.foam.dt, "cfd_steps": self.foam.steps,
                 "dt_dem_s": self.yade.dt_dem, "dem_substeps": self.yade.substeps,
                 "dem_iterations": self.yade.substeps * self.foam.steps,
-                "insertion_events": self.n_events, "fluid_ranks": self.foam.ranks,
+                "insertion_events": self.n_events, "insertion_dropped": self.n_dropped,
+                "fluid_ranks": self.foam.ranks,
                 "notes": self.notes}
 
 
@@ -126,6 +134,15 @@ def cfd_step(case, x, y, z, outlet_speeds: list[float], end_time: float) -> tupl
     dt_max = min(case.cfd.max_timestep, case.cfd.courant * h / u_max)
     steps = max(1, math.ceil(end_time / dt_max - 1e-9))
     return end_time / steps, steps
+
+
+def _field_every(case, dt: float, steps: int) -> int:
+    """CFD steps between written gas fields: ``outputs.field_interval`` / dt_CFD, rounded to the
+    nearest whole step (>= 1); 0 = only at the end (no interval set)."""
+    fi = float(case.outputs.field_interval or 0.0)
+    if fi <= 0:
+        return 0
+    return int(min(steps, max(1, round(fi / dt))))
 
 
 def translate(case, case_dir: str | Path, *, fluid_ranks: int = 1,
@@ -172,9 +189,11 @@ def translate(case, case_dir: str | Path, *, fluid_ranks: int = 1,
         solid_sdf=body, outlets=outlets, drag_law=case.coupling.drag,
         reaction=(mode != "one_way"), coupled=True,
         piso_correctors=case.cfd.piso_correctors,
+        convection=CONVECTION[case.cfd.convection],
         pressure_tolerance=case.cfd.pressure_tolerance,
         pressure_max_iterations=case.cfd.pressure_max_iterations,
-        write_every=write_every, ranks=fluid_ranks,
+        write_every=write_every if write_every > 0 else _field_every(case, dt, steps),
+        ranks=fluid_ranks,
         decomposition=(1, 1, fluid_ranks),   # z-slabs (Debian v1912 loads a dummy scotch)
     )
     write_dictionaries(foam, d)
@@ -218,8 +237,12 @@ def translate(case, case_dir: str | Path, *, fluid_ranks: int = 1,
         collision_period=period, record_collisions=(mode == "four_way"),
         collisions=(mode == "four_way"),
         substrate_z=float(substrate.standoff) if substrate.enabled else None,
+        snapshot_interval=float(case.outputs.snapshot_interval or 0.0),
+        # the native backend's removal boundaries: box faces, then its walls (dem.System)
+        boundary_names=["x-", "x+", "y-", "y+", "z-", "z+"]
+        + (["substrate"] if substrate.enabled else []) + ["body"],
     )
     yade.write(d)
-    t = Translation(d, foam, yade, len(events), notes)
+    t = Translation(d, foam, yade, len(events), notes, int(getattr(events, "dropped", 0)))
     (d / "translation.json").write_text(json.dumps(t.summary(), indent=1))
     return t

@@ -165,3 +165,49 @@ def _n_cells(case_dir: str | Path) -> int:
 
     owner = FoamFile(Path(case_dir) / "constant" / "polyMesh" / "owner")[None]
     return int(np.max(owner)) + 1
+
+
+def run_native_sphere(setup: SphereSetup, *, reaction: bool = True) -> dict:
+    """The same single sphere on the native backend, built from its public layers: a periodic
+    gas box of the set-up's size and cells (``powderstream.cfd.FlowSolver``, uniform u_f: an
+    exact steady state of the periodic box), one DEM sphere (``powderstream.dem.System``, the
+    linear law, no gravity), the drag of ``setup.drag_law`` (``powderstream.coupling.Coupler``)
+    and the coupled loop (``powderstream.simulation.coupled.CoupledStepper``) with the same CFD
+    step dt_CFD and the same DEM sub-steps per exchange as the YADE run. ``reaction`` True:
+    mode ``two_way`` (reaction into the host cell, paper eq. 4, as powderstreamFoam); False:
+    ``one_way`` (the gas stays exactly uniform).
+
+    Returns ``trace`` (n, 8) rows t, particle, x y z, vx vy vz at every exchange after the
+    first, the layout of YADE's trace (particle 0 only), and the wall time [s]."""
+    import time
+
+    from ...cfd import FlowSolver, Grid
+    from ...coupling import Coupler
+    from ...dem import Material, System
+    from ...simulation.coupled import CoupledStepper
+
+    spec = setup.foam_spec(1)
+    g = Grid(spec.x, spec.y, spec.z, periodic=(True, True, True))
+    flow = FlowSolver(g, setup.mu / setup.rho_gas, max_timestep=setup.dt_cfd, courant=0.5,
+                      pressure_tolerance=1e-10)
+    flow.u[...] = setup.u_gas
+    flow.v[...] = 0.0
+    flow.w[...] = 0.0
+    flow.refresh()
+    dt_dem, n = dem_step(setup.dt_cfd, setup.dt_cfd / setup.substeps)
+    dem = System("linear", gravity=(0.0, 0.0, 0.0), dt=dt_dem, flight_step=setup.dt_cfd,
+                 multirate=False, particle_contacts=False)
+    dem.add_material(Material(setup.density, 1e7, 0.3, 0.3, 1.0))
+    dem.add_spheres([list(setup.start)], radii=[0.5 * setup.diameter], velocities=[[0.0, 0.0, 0.0]])
+    core = dem.core
+    cp = Coupler.from_solver(flow, density=setup.rho_gas, viscosity=setup.mu, drag=setup.drag_law,
+                             deposit="cell")
+    st = CoupledStepper(core, flow, cp, mode="two_way" if reaction else "one_way",
+                        multirate=False, max_dt=setup.dt_cfd)
+    rows = []
+    t0 = time.perf_counter()
+    for _ in range(setup.steps):
+        st.step(n)
+        rows.append([core.time, 0.0, *core.positions()[0], *core.velocities()[0]])
+    return {"trace": np.array(rows), "wall_s": time.perf_counter() - t0, "substeps": n,
+            "dt_dem_s": dt_dem}

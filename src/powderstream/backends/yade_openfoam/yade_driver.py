@@ -15,7 +15,8 @@ Model (DESIGN section 3, paper "The powder phase"):
   interval floor(dt_CFD/dt_DEM) equals substeps and both sides make the same number of exchanges;
 - FoamCoupling (serial YADE mode) between the InteractionLoop and the NewtonIntegrator.
 
-Book-keeping, at every exchange iteration (a PyRunner just before FoamCoupling), in this order:
+Book-keeping, at every exchange iteration (a PyRunner just before FoamCoupling) and once more at
+the end time (the last CFD step), in this order:
 1. removal: particles outside the box of the fluid mesh, or inside the nozzle body (exact test
    of nozzle_body.py: the body with its bores), are erased from the coupling and the scene *before* the exchange
    (a particle outside the mesh would otherwise make YADE wait for a force nobody sends) and
@@ -24,6 +25,11 @@ Book-keeping, at every exchange iteration (a PyRunner just before FoamCoupling),
 3. insertion of the injector's events of the past interval: an event at t_e in (t - dt_CFD, t]
    enters at t with its ballistic state advanced by (t - t_e) (gravity only; the drag over less
    than one CFD step is neglected, an error of order dt_CFD/tau_p).
+4. particle snapshots (``yade_out/particles_NNNNN.npz``: position, velocity, diameter, id,
+   collisions, time) at the first exchange at or after every ``snapshot_interval``, turned into
+   the native backend's .vtp series by powderstream's result mapping.
+Removals are recorded one row per particle (time, boundary index into ``boundary_names``,
+particle, position, velocity, radius, collisions), the native backend's ``removals.npz``.
 Collisions are sampled every ``collision_period`` DEM steps, shorter than half the contact time
 of the smallest pair, so every contact is seen at least once: a pair present now and absent at
 the previous sample is one new collision event.
@@ -71,6 +77,13 @@ contacts_on = bool(cfg.get("collisions", True))     # two_way: no particle conta
 record_collisions = contacts_on and bool(cfg.get("record_collisions", True))
 trace_all = bool(cfg.get("trace", False))          # record every particle at every exchange
 substrate = cfg.get("substrate_z")                 # [m] or None
+# Removal boundaries in the native backend's naming (powderstream.dem.System.boundary_names).
+boundary_names = list(cfg.get("boundary_names") or
+                      ["x-", "x+", "y-", "y+", "z-", "z+"] + (["substrate"] if substrate is not None
+                                                             else []) + ["body"])
+YADE_TO_NATIVE = {"x_min": "x-", "x_max": "x+", "y_min": "y-", "y_max": "y+", "z_min": "z-",
+                  "z_max": "z+", "nozzle": "body", "substrate": "substrate"}
+snapshot_interval = float(cfg.get("snapshot_interval") or 0.0)   # [s]; 0: no snapshots
 
 mat = cfg["material"]
 O.materials.append(FrictMat(
@@ -113,6 +126,10 @@ collisions = []   # rows: t, x, y, z, relative normal speed, particle1, particle
 removed = {"x_min": 0, "x_max": 0, "y_min": 0, "y_max": 0, "z_min": 0, "z_max": 0,
            "nozzle": 0, "substrate": 0}
 trace = []        # rows: t, particle, x, y, z, vx, vy, vz
+removals = []     # rows: t, boundary index, particle, x, y, z, vx, vy, vz, radius, collisions
+fraction_of_id = []   # particle index -> size fraction index
+snapshots = []    # (t, file name)
+next_snapshot = 0.0
 injected = 0
 timing = {"book_keeping_s": 0.0, "collision_sampling_s": 0.0}
 
@@ -130,6 +147,7 @@ def add_particle(pos, vel, radius, frac):
     O.bodies[bid].state.vel = tuple(vel)
     tag[bid] = injected
     fraction[bid] = int(frac)
+    fraction_of_id.append(int(frac))
     collided[bid] = 0
     prev_state[bid] = (O.time, np.array(pos, float), np.array(vel, float))
     fc.insertBodyId(bid)
@@ -137,8 +155,10 @@ def add_particle(pos, vel, radius, frac):
     return bid
 
 
-def erase(bid, where):
+def erase(bid, where, x, v, r):
     removed[where] += 1
+    removals.append([O.time, boundary_names.index(YADE_TO_NATIVE[where]), tag[bid], *x, *v, r,
+                     collided[bid]])
     fc.eraseId(bid)
     O.bodies.erase(bid)
     prev_state.pop(bid, None)
@@ -153,7 +173,7 @@ for p, v, r, f in zip(cfg.get("initial", {}).get("position", []),
 
 def book_keeping():
     """Removal, plane crossings and insertion at an exchange iteration (see module doc)."""
-    global next_event
+    global next_event, next_snapshot
     t0 = time.perf_counter()
     t = O.time
     ids = [b.id for b in O.bodies if b is not None and isinstance(b.shape, Sphere)]
@@ -194,7 +214,7 @@ def book_keeping():
             if where is None and body_hit[k]:
                 where = "nozzle"
             if where is not None:
-                erase(bid, where)
+                erase(bid, where, x, vel[k], r)
     # 3. insertion of the events of the past interval, advanced ballistically to now
     while next_event < n_events and ev["time"][next_event] <= t:
         age = t - ev["time"][next_event]
@@ -202,7 +222,25 @@ def book_keeping():
         v = ev["velocity"][next_event] + g_vec * age
         add_particle(p, v, ev["radius"][next_event], ev["fraction"][next_event])
         next_event += 1
+    # 4. particle snapshot (the state the next exchange sends)
+    if snapshot_interval > 0 and t >= next_snapshot * (1 - 1e-12):
+        snapshot(t)
+        while next_snapshot <= t * (1 + 1e-12):
+            next_snapshot += snapshot_interval
     timing["book_keeping_s"] += time.perf_counter() - t0
+
+
+def snapshot(t):
+    """Particles now, for the .vtp series (written as npz: YADE's Python has no powderstream)."""
+    alive = [b.id for b in O.bodies if b is not None and isinstance(b.shape, Sphere)]
+    name = f"particles_{len(snapshots):05d}.npz"
+    np.savez(os.path.join(OUT, name), time=np.array(t),
+             position=np.array([O.bodies[b].state.pos for b in alive], dtype=float).reshape(-1, 3),
+             velocity=np.array([O.bodies[b].state.vel for b in alive], dtype=float).reshape(-1, 3),
+             diameter=np.array([2.0 * O.bodies[b].shape.radius for b in alive], dtype=float),
+             id=np.array([tag[b] for b in alive], dtype=np.int64),
+             collisions=np.array([collided[b] for b in alive], dtype=np.int32))
+    snapshots.append([t, name])
 
 
 seen_pairs = set()
@@ -242,6 +280,9 @@ def write_records(final):
         "collisions_per_particle": np.array(
             [[tag[b], collided[b]] for b in collided], dtype=np.int64).reshape(-1, 2),
         "planes": planes,
+        "removals": np.array(removals, dtype=float).reshape(-1, 11),
+        "fraction_of_id": np.array(fraction_of_id, dtype=np.int64),
+        "boundary_names": np.array(boundary_names),
     }
     if alive:
         data["final_position"] = np.array([O.bodies[b].state.pos for b in alive])
@@ -255,7 +296,7 @@ def write_records(final):
         "exchange_interval": fc.dataExchangeInterval, "injected": injected,
         "in_flight": len(alive), "removed": removed, "events_not_yet_inserted":
         n_events - next_event, "wall_s": time.perf_counter() - wall0,
-        "cpu_s": time.process_time() - cpu0, "timing": timing,
+        "cpu_s": time.process_time() - cpu0, "timing": timing, "snapshots": snapshots,
     }
     tmp = os.path.join(OUT, "summary.tmp.json")
     with open(tmp, "w") as fh:
@@ -291,6 +332,7 @@ last_report = wall0
 last_write = wall0
 total_iters = substeps * cfd_steps
 chunk = substeps * max(1, int(cfg.get("report_every_exchanges", 50)))
+records_every = float(cfg.get("records_every_s", 30.0))   # [s] wall, periodic saves
 done = 0
 while done < total_iters:
     n = min(chunk, total_iters - done)
@@ -302,12 +344,15 @@ while done < total_iters:
         print(f"POWDERSTREAM-PROGRESS t={O.time:.9e} iter={O.iter} of={total_iters} "
               f"particles={alive} wall={now - wall0:.3f}", flush=True)
         last_report = now
-    if now - last_write > 30.0:
+    if now - last_write > records_every:
         write_records(False)
         last_write = now
 
 if O.iter != total_iters:
     print(f"POWDERSTREAM-ERROR DEM iterations {O.iter} != {total_iters}", flush=True)
+# The last CFD step ends after the last exchange: its plane crossings, removals and the
+# injector's events up to the end time are booked here as at an exchange (no exchange follows).
+book_keeping()
 # Engine timings [s] for the benchmark's DEM / exchange split.
 timing["engines"] = {type(e).__name__ + (f"#{k}" if isinstance(e, PyRunner) else ""):
                      e.execTime * 1e-9 for k, e in enumerate(O.engines)}

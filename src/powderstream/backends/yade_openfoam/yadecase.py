@@ -69,6 +69,9 @@ class YadeConfig:
     substrate_z: float | None = None
     output_dir: str = "yade_out"
     report_every_exchanges: int = 50
+    snapshot_interval: float = 0.0      # [s] particle snapshots; 0 = none
+    records_every_s: float = 30.0       # [s] wall time between periodic record saves
+    boundary_names: list[str] | None = None   # removal boundaries, native naming
 
     def write(self, case_dir: str | Path) -> Path:
         d = Path(case_dir) / "yade"

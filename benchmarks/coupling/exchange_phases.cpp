@@ -1,0 +1,126 @@
+// SPDX-License-Identifier: GPL-3.0-or-later
+// Breakdown of the exchange kernel (cpp/coupling/exchange.hpp) into its passes, in C++ (no Python
+// in the loop): per-axis stencils, interpolation of the three staggered components, the drag law,
+// and the whole exchange and deposit, in ns per particle, thread CPU time, best of 5 sittings.
+// Default grid (72 x 72 x 104, 0.25 mm uniform), stream-like layout (three jets, insertion order)
+// or random over the box. Build and run from the repository root (same flags as the module):
+//
+//   g++ -std=c++20 -O3 -march=native -fno-math-errno -fopenmp -Icpp
+//       benchmarks/coupling/exchange_phases.cpp -o /tmp/exchange_phases   (one line)
+//   OMP_NUM_THREADS=1 /tmp/exchange_phases [N=10000] [layout: stream|random]
+#include <time.h>
+
+#include <cmath>
+#include <cstdio>
+#include <cstring>
+#include <functional>
+#include <numbers>
+#include <random>
+#include <vector>
+
+#include "coupling/exchange.hpp"
+
+using namespace powderstream;
+using namespace powderstream::coupling;
+
+static double cpu_now() {
+  timespec t;
+  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &t);
+  return t.tv_sec + 1e-9 * t.tv_nsec;
+}
+
+template <class F>
+static double best_ns(F&& f, int reps, std::size_t n) {
+  double b = 1e300;
+  for (int s = 0; s < 5; ++s) {
+    const double t0 = cpu_now();
+    for (int r = 0; r < reps; ++r) f();
+    b = std::min(b, (cpu_now() - t0) / reps / static_cast<double>(n) * 1e9);
+  }
+  return b;
+}
+
+int main(int argc, char** argv) {
+  const std::size_t n = argc > 1 ? std::strtoul(argv[1], nullptr, 10) : 10000;
+  const bool random = argc > 2 && std::strcmp(argv[2], "random") == 0;
+  const int nx = 72, ny = 72, nz = 104;
+  const double h = 0.25e-3;
+  std::vector<double> xf(nx + 1), yf(ny + 1), zf(nz + 1);
+  for (int i = 0; i <= nx; ++i) xf[i] = -9e-3 + i * h;
+  for (int i = 0; i <= ny; ++i) yf[i] = -9e-3 + i * h;
+  for (int i = 0; i <= nz; ++i) zf[i] = -6e-3 + i * h;
+  cfd::Axis ax(xf, false), ay(yf, false), az(zf, false);
+  const int sides[6] = {1, 1, 1, 1, 1, 1};
+  Mesh mesh(ax, ay, az, sides, nullptr);
+  std::mt19937_64 g(1);
+  std::normal_distribution<double> N(0.0, 1.0);
+  std::uniform_real_distribution<double> U(0.0, 1.0);
+  std::vector<double> u(static_cast<std::size_t>(nz) * ny * (nx + 1)),
+      v(static_cast<std::size_t>(nz) * (ny + 1) * nx), w(static_cast<std::size_t>(nz + 1) * ny * nx);
+  for (auto& a : u) a = N(g);
+  for (auto& a : v) a = N(g);
+  for (auto& a : w) a = 10.0 + N(g);
+  std::vector<double> pos(3 * n), vel(3 * n), d(n), F(3 * n), re(n), uf(3 * n), val(n);
+  std::vector<double> zs(n);
+  for (auto& z : zs) z = 20e-3 * U(g);
+  std::sort(zs.begin(), zs.end(), std::greater<>());
+  for (std::size_t q = 0; q < n; ++q) {
+    if (random) {
+      pos[3 * q] = -9e-3 + 18e-3 * U(g);
+      pos[3 * q + 1] = -9e-3 + 18e-3 * U(g);
+      pos[3 * q + 2] = -6e-3 + 26e-3 * U(g);
+    } else {  // as bench_exchange.py's stream_positions
+      const double z = zs[q], phi = 2.0 * std::numbers::pi * static_cast<int>(3 * U(g)) / 3.0;
+      const double r = 5.6e-3 * (1.0 - z / 12e-3), sig = 0.3e-3 + 0.03 * z;
+      pos[3 * q] = r * std::cos(phi) + sig * N(g);
+      pos[3 * q + 1] = r * std::sin(phi) + sig * N(g);
+      pos[3 * q + 2] = z;
+    }
+    for (int a = 0; a < 3; ++a) vel[3 * q + a] = N(g) + (a == 2 ? 5.0 : 0.0);
+    d[q] = 45e-6 + 61e-6 * U(g);
+    re[q] = 200.0 * U(g);
+  }
+  View3 U3{u.data(), (nx + 1) * ny, nx + 1, 1, nz, ny, nx + 1};
+  View3 V3{v.data(), (ny + 1) * nx, nx, 1, nz, ny + 1, nx};
+  View3 W3{w.data(), ny * nx, nx, 1, nz + 1, ny, nx};
+  const int reps = static_cast<int>(std::max<std::size_t>(1, 2000000 / n));
+  static AxisBlock S[3];
+  const double t_axes = best_ns([&] {
+    for (std::size_t q0 = 0; q0 < n; q0 += kBlock)
+      for (int a = 0; a < 3; ++a)
+        axis_block<false>(mesh.ax[a], pos.data() + 3 * q0 + a, std::min(kBlock, n - q0), S[a]);
+  }, reps, n);
+  const double t_interp = best_ns([&] {
+    for (std::size_t q0 = 0; q0 < n; q0 += kBlock) {
+      const std::size_t nb = std::min(kBlock, n - q0);
+      for (int a = 0; a < 3; ++a) axis_block<false>(mesh.ax[a], pos.data() + 3 * q0 + a, nb, S[a]);
+      interp_block<0, false>(U3, S, nb, val.data() + q0, nullptr);
+      interp_block<1, false>(V3, S, nb, val.data() + q0, nullptr);
+      interp_block<2, false>(W3, S, nb, val.data() + q0, nullptr);
+    }
+  }, reps, n) - t_axes;
+  const double t_sn = best_ns([&] {
+    for (std::size_t q = 0; q < n; ++q) val[q] = schiller_naumann_factor(re[q]);
+  }, reps, n);
+  const ExchangeOut out{F.data(), re.data(), uf.data(), nullptr};
+  double t_ex[2];
+  for (int law = 0; law < 2; ++law)
+    t_ex[law] = best_ns([&] {
+      exchange(mesh, U3, V3, W3, n, pos.data(), vel.data(), d.data(), 1.66, 2.23e-5, DragLaw(law), out);
+    }, reps, n);
+  DepositScratch scr;
+  std::vector<double> bf(3 * static_cast<std::size_t>(nx) * ny * nz);
+  const double t_dep = best_ns([&] {
+    deposit(mesh, n, pos.data(), F.data(), nullptr, 1.66, false, bf.data(), scr);
+    clear_touched(bf.data(), scr);
+  }, reps, n);
+  const double t_tri = best_ns([&] {
+    deposit(mesh, n, pos.data(), F.data(), nullptr, 1.66, true, bf.data(), scr);
+    clear_touched(bf.data(), scr);
+  }, reps, n);
+  std::printf("{\"particles\": %zu, \"layout\": \"%s\", \"axis_stencils_3_axes_ns\": %.2f, "
+              "\"interpolation_3_components_ns\": %.2f, \"schiller_naumann_factor_ns\": %.2f, "
+              "\"exchange_stokes_ns\": %.2f, \"exchange_schiller_naumann_ns\": %.2f, "
+              "\"deposit_cell_plus_clear_ns\": %.2f, \"deposit_trilinear_plus_clear_ns\": %.2f}\n",
+              n, random ? "random" : "stream", t_axes, t_interp, t_sn, t_ex[0], t_ex[1], t_dep, t_tri);
+}
