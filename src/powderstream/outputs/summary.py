@@ -20,7 +20,7 @@ import numpy as np
 
 from powderstream.errors import PowderstreamError
 
-__all__ = ["quantity", "to_jsonable", "write_summary", "read_summary", "UNIT_SCALE", "SummaryError"]
+__all__ = ["collision_statistics", "quantity", "to_jsonable", "write_summary", "read_summary", "UNIT_SCALE", "SummaryError"]
 
 #: Display unit -> factor from the SI value (value_display = factor x value_SI).
 UNIT_SCALE: dict[str, float] = {
@@ -58,6 +58,24 @@ def quantity(value_si: Any, unit: str) -> dict:
     if isinstance(value_si, (int, np.integer)) and f == 1.0:
         return {"value": int(value_si), "unit": unit}
     return {"value": to_jsonable(float(value_si) * f), "unit": unit}
+
+
+def collision_statistics(fractions: Any, frac_of_id: np.ndarray, ncoll: np.ndarray,
+                         inserted: np.ndarray) -> dict:
+    """Collision fraction and collisions per particle over every inserted particle, overall and
+    per size fraction of the outlet BC (DESIGN section 7); the same figures for every driver and
+    backend. ``frac_of_id``, ``ncoll``, ``inserted``: per particle id (fraction index, count of
+    particle-particle contacts, whether it was inserted)."""
+    by_fraction = []
+    for k, f in enumerate(fractions):
+        sel = inserted & (frac_of_id == k)
+        by_fraction.append({"d_min": quantity(f.d_min, "um"), "d_max": quantity(f.d_max, "um"),
+                            "particles": int(sel.sum()),
+                            "collisions_per_particle": float(ncoll[sel].mean()) if sel.any() else None,
+                            "collision_fraction": float((ncoll[sel] > 0).mean()) if sel.any() else None})
+    return {"collision_fraction": float((ncoll[inserted] > 0).mean()) if inserted.any() else None,
+            "collisions_per_particle": float(ncoll[inserted].mean()) if inserted.any() else None,
+            "by_size_fraction": by_fraction}
 
 
 def to_jsonable(obj: Any) -> Any:

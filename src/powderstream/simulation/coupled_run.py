@@ -522,7 +522,7 @@ class CoupledSimulation:
 
     # -------------------------------------------------------------------- results
     def write_results(self, *, status: str, message: str | None = None) -> dict:
-        from ..outputs.summary import quantity, write_summary
+        from ..outputs.summary import collision_statistics, quantity, write_summary
 
         case, rec, st, core = self.case, self.rec, self.stepper, self.core
         out = self.output_dir
@@ -560,13 +560,7 @@ class CoupledSimulation:
         if len(ids_now):
             ncoll[ids_now] = core.collision_counts()
             inserted[ids_now] = True
-        by_fraction = []
-        for k, f in enumerate(case.powder.outlet_bc.fractions):
-            sel = inserted & (frac_of_id == k)
-            by_fraction.append({"d_min": quantity(f.d_min, "um"), "d_max": quantity(f.d_max, "um"),
-                                "particles": int(sel.sum()),
-                                "collisions_per_particle": float(ncoll[sel].mean()) if sel.any() else None,
-                                "collision_fraction": float((ncoll[sel] > 0).mean()) if sel.any() else None})
+        coll_stats = collision_statistics(case.powder.outlet_bc.fractions, frac_of_id, ncoll, inserted)
         mb = self.system.mass_balance()
         removed_mass = {}
         for b, name in enumerate(names):
@@ -590,9 +584,7 @@ class CoupledSimulation:
                              "exact": mb["exact"], "removed_mass": removed_mass},
             "collisions": {"particle_particle_events": int(len(pp["time"])),
                            "particle_wall_events": int(len(pw["time"])),
-                           "collision_fraction": float((ncoll[inserted] > 0).mean()) if inserted.any() else None,
-                           "collisions_per_particle": float(ncoll[inserted].mean()) if inserted.any() else None,
-                           "by_size_fraction": by_fraction},
+                           **coll_stats},
             "gas": {"steady_start": self.steady_info, "cells": int(self.flow.grid.cells)},
             "dem": {"contact_law": case.dem.contact_law, "contact_step": quantity(core.h, "s"),
                     "flight_step": quantity(core.h * core.nflight, "s"), "multirate": bool(case.dem.multirate),

@@ -373,7 +373,7 @@ def _write_results(case, output_dir: Path, system, inj: InjectionEngine, crossin
                    collisions: CollisionRecorder, removals: RemovalRecorder, t_end: float,
                    setup_s: float, run_s: float, nthreads: int, timers: dict, failed: bool,
                    status: str | None = None) -> dict:
-    from ..outputs.summary import quantity, write_summary
+    from ..outputs.summary import collision_statistics, quantity, write_summary
 
     rho = case.powder.material.density
     frac_of_id = np.asarray(inj.fraction_of_id, dtype=np.int64)
@@ -414,17 +414,7 @@ def _write_results(case, output_dir: Path, system, inj: InjectionEngine, crossin
     inserted = np.zeros(n_inj, dtype=bool)
     inserted[rm["id"]] = True
     inserted[ids_now] = True
-    nfr = len(case.powder.outlet_bc.fractions)
-    by_fraction = []
-    for k in range(nfr):
-        sel = inserted & (frac_of_id == k)
-        f = case.powder.outlet_bc.fractions[k]
-        by_fraction.append({
-            "d_min": quantity(f.d_min, "um"), "d_max": quantity(f.d_max, "um"),
-            "particles": int(sel.sum()),
-            "collisions_per_particle": float(ncoll[sel].mean()) if sel.any() else None,
-            "collision_fraction": float((ncoll[sel] > 0).mean()) if sel.any() else None,
-        })
+    coll_stats = collision_statistics(case.powder.outlet_bc.fractions, frac_of_id, ncoll, inserted)
     mb = system.mass_balance()
     removed_mass = {}
     names = system.boundary_names()
@@ -444,9 +434,7 @@ def _write_results(case, output_dir: Path, system, inj: InjectionEngine, crossin
         "collisions": {
             "particle_particle_events": int(len(pp["time"])),
             "particle_wall_events": int(len(pw["time"])),
-            "collision_fraction": float((ncoll[inserted] > 0).mean()) if inserted.any() else None,
-            "collisions_per_particle": float(ncoll[inserted].mean()) if inserted.any() else None,
-            "by_size_fraction": by_fraction,
+            **coll_stats,
         },
         "dem": {
             "contact_law": case.dem.contact_law,

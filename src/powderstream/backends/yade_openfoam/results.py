@@ -241,7 +241,7 @@ def collect(output_dir: str | Path, case_dir: str | Path, case=None, *, meta: di
     """Read ``case_dir``'s YADE and OpenFOAM records and write the native result files into
     ``output_dir`` (module docstring); return the summary as written. Without ``case`` (old
     callers) only the neutral ``yade_openfoam`` group and the mass balance are written."""
-    from ...outputs.summary import quantity, write_summary
+    from ...outputs.summary import collision_statistics, quantity, write_summary
 
     out, d = Path(output_dir), Path(case_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -314,13 +314,7 @@ def collect(output_dir: str | Path, case_dir: str | Path, case=None, *, meta: di
     if len(per_particle):
         ncoll[per_particle[:, 0]] = per_particle[:, 1]
         inserted[per_particle[:, 0]] = True
-    by_fraction = []
-    for k, f in enumerate(case.powder.outlet_bc.fractions):
-        sel = inserted & (frac_of_id == k)
-        by_fraction.append({"d_min": quantity(f.d_min, "um"), "d_max": quantity(f.d_max, "um"),
-                            "particles": int(sel.sum()),
-                            "collisions_per_particle": float(ncoll[sel].mean()) if sel.any() else None,
-                            "collision_fraction": float((ncoll[sel] > 0).mean()) if sel.any() else None})
+    coll_stats = collision_statistics(case.powder.outlet_bc.fractions, frac_of_id, ncoll, inserted)
 
     # ParaView series
     snapshots = ysum.get("snapshots") or []
@@ -358,9 +352,7 @@ def collect(output_dir: str | Path, case_dir: str | Path, case=None, *, meta: di
                                   "not_placed_in_fluid": quantity(None, "N*s")}},
         "mass_balance": mb,
         "collisions": {"particle_particle_events": int(len(coll)), "particle_wall_events": 0,
-                       "collision_fraction": float((ncoll[inserted] > 0).mean()) if inserted.any() else None,
-                       "collisions_per_particle": float(ncoll[inserted].mean()) if inserted.any() else None,
-                       "by_size_fraction": by_fraction},
+                       **coll_stats},
         # no residual criterion on this backend: a fixed settling time (or none)
         "gas": {"steady_start": ({"source": "settled without powder", "steps": gs.get("steps"),
                                   "converged": None, "change": None,
