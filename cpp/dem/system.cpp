@@ -1786,32 +1786,24 @@ StateArrays System::export_state() const {
     f["ev_pw_time"] = std::move(t); f["ev_pw_position"] = std::move(pos);
     f["ev_pw_vn"] = std::move(vn); s.i64["ev_pw_id"] = std::move(ids); s.i32["ev_pw_wall"] = std::move(w);
   }
-  {
+  // Plane crossings and removals are records of the same shape (time, position and velocity,
+  // radius, id, an integer tag: plane or boundary, collision count): one writer for both.
+  auto trajectory_records = [&](const auto& events, const std::string& pre, const std::string& tag,
+                                auto tag_of) {
     std::vector<double> t, pv, r;
     std::vector<int64_t> ids;
-    std::vector<int32_t> pl, nc;
-    for (const auto& e : crossings) {
-      t.push_back(e.t); r.push_back(e.radius); ids.push_back(e.id); pl.push_back(e.plane);
+    std::vector<int32_t> tg, nc;
+    for (const auto& e : events) {
+      t.push_back(e.t); r.push_back(e.radius); ids.push_back(e.id); tg.push_back(tag_of(e));
       nc.push_back(e.ncoll);
       pv.insert(pv.end(), {e.pos.x, e.pos.y, e.pos.z, e.vel.x, e.vel.y, e.vel.z});
     }
-    f["ev_cross_time"] = std::move(t); f["ev_cross_posvel"] = std::move(pv);
-    f["ev_cross_radius"] = std::move(r); s.i64["ev_cross_id"] = std::move(ids);
-    s.i32["ev_cross_plane"] = std::move(pl); s.i32["ev_cross_ncoll"] = std::move(nc);
-  }
-  {
-    std::vector<double> t, pv, r;
-    std::vector<int64_t> ids;
-    std::vector<int32_t> b, nc;
-    for (const auto& e : removals) {
-      t.push_back(e.t); r.push_back(e.radius); ids.push_back(e.id); b.push_back(e.boundary);
-      nc.push_back(e.ncoll);
-      pv.insert(pv.end(), {e.pos.x, e.pos.y, e.pos.z, e.vel.x, e.vel.y, e.vel.z});
-    }
-    f["ev_rm_time"] = std::move(t); f["ev_rm_posvel"] = std::move(pv);
-    f["ev_rm_radius"] = std::move(r); s.i64["ev_rm_id"] = std::move(ids);
-    s.i32["ev_rm_boundary"] = std::move(b); s.i32["ev_rm_ncoll"] = std::move(nc);
-  }
+    f[pre + "_time"] = std::move(t); f[pre + "_posvel"] = std::move(pv);
+    f[pre + "_radius"] = std::move(r); s.i64[pre + "_id"] = std::move(ids);
+    s.i32[pre + "_" + tag] = std::move(tg); s.i32[pre + "_ncoll"] = std::move(nc);
+  };
+  trajectory_records(crossings, "ev_cross", "plane", [](const auto& e) { return e.plane; });
+  trajectory_records(removals, "ev_rm", "boundary", [](const auto& e) { return e.boundary; });
   return s;
 }
 
