@@ -46,6 +46,8 @@ NB_MODULE(_cfd, m) {
       .def_rw("max_dt", &FlowParams::max_dt, "upper bound of the time step [s]")
       .def_rw("correctors", &FlowParams::correctors, "PISO correctors (>= 1)")
       .def_rw("p_tol", &FlowParams::p_tol, "relative residual of the pressure solve")
+      .def_rw("p_rel_tol", &FlowParams::p_rel_tol,
+              "relative drop of the residual that also ends the non-final correctors' solves")
       .def_rw("p_max_iter", &FlowParams::p_max_iter, "CG iterations per pressure solve")
       .def_rw("p0", &FlowParams::p0, "kinematic total pressure p0 per side (x-, x+, y-, y+, z-, z+) [m^2/s^2]")
       .def_rw("speed_limit", &FlowParams::speed_limit, "speed counted as divergence [m/s]")

@@ -855,7 +855,8 @@ StepInfo Flow::step(double dt_in) {
     const double scale = assemble_rhs(dt);
     times.rhs += cpu_now() - tc;
     tc = cpu_now();
-    SolveStats st = poisson.solve(phi, rhs, prm.p_tol, prm.p_max_iter, scale);
+    const double rel = corr + 1 < prm.correctors ? prm.p_rel_tol : 0.0;
+    SolveStats st = poisson.solve(phi, rhs, prm.p_tol, prm.p_max_iter, scale, rel);
     times.pressure += cpu_now() - tc;
     info.t_pressure += secs(t0);
     info.iterations.push_back(st.iterations);

@@ -27,7 +27,9 @@
 // step, convection explicit with the latest field), solves
 //   div(grad p / a_P) = div U~   (zero normal gradient on walls/outlets, Dirichlet total
 // pressure on free boundaries; the multigrid hierarchy is rebuilt only when dt changes), and
-// corrects u = U~ - grad p / a_P, divergence free to the solver tolerance. Converged, this is
+// corrects u = U~ - grad p / a_P, divergence free to the solver tolerance (the non-final
+// correctors may stop earlier, at FlowParams::p_rel_tol of their initial residual, as icoFoam's
+// relTol: their pressure only feeds the next corrector's H). Converged, this is
 // implicit Euler; with m correctors each Fourier mode is amplified by
 //   G = (1/A) sum_{j<=m} J^j + J^(m+1),  A = dt a_P,  J = dt (viscous off-diagonal - convection)/A,
 // which is stable at any diffusion number for Courant numbers (sum over axes of |u| dt / h)
@@ -85,6 +87,10 @@ struct FlowParams {
   double max_dt = 1e-5;        // [s] upper bound of the time step
   int correctors = 2;          // PISO correctors (>= 1; 2 as icoFoam and the paper)
   double p_tol = 1e-6;         // relative residual of the pressure solve
+  // [-] OpenFOAM's relTol for the non-final correctors: their solve also stops once the residual
+  // fell by this factor (0 = every corrector to p_tol). The last corrector, whose pressure
+  // makes the step's velocity divergence free, always solves to p_tol.
+  double p_rel_tol = 0.0;
   int p_max_iter = 500;        // CG iterations per solve
   // [m^2/s^2] kinematic total pressure p0 of each free side (x-, x+, y-, y+, z-, z+)
   std::array<double, 6> p0 = {0.0, 0.0, 0.0, 0.0, 0.0, 0.0};

@@ -161,6 +161,7 @@ void Poisson::setup(int nx, int ny, int nz, const bool periodic[3], std::vector<
       }
     // An axis of one cell has no coupling along it.
     C.diag.assign(C.size, 1.0);
+    std::vector<std::uint8_t> dead(C.size, 1);  // padding counts as dead (never a source)
     for (int K = 0; K < C.nz; ++K)
       for (int J = 0; J < C.ny; ++J)
         for (int I = 0; I < C.nx; ++I) {
@@ -168,6 +169,32 @@ void Poisson::setup(int nx, int ny, int nz, const bool periodic[3], std::vector<
           const double d = C.cx[P] + C.cx[P + 1] + C.cy[P] + C.cy[P + C.sy] + C.cz[P] +
                            C.cz[P + C.sz] + cext[P];
           C.diag[P] = d > 0.0 ? d : 1.0;
+          dead[P] = d > 0.0 ? 0 : 1;
+        }
+    // Extension lists (see Level::ext_cell), in index order (deterministic).
+    C.ext_ptr.assign(1, 0);
+    for (int K = 0; K < C.nz; ++K)
+      for (int J = 0; J < C.ny; ++J)
+        for (int I = 0; I < C.nx; ++I) {
+          const long P = C.index(I, J, K);
+          if (!dead[P]) continue;
+          std::vector<long> src;
+          for (int pass = 0; pass < 2 && src.empty(); ++pass)
+            for (int dk = -1; dk <= 1; ++dk)
+              for (int dj = -1; dj <= 1; ++dj)
+                for (int di = -1; di <= 1; ++di) {
+                  const int m = std::abs(di) + std::abs(dj) + std::abs(dk);
+                  if (m == 0 || (pass == 0 && m != 1)) continue;
+                  const int a = I + di, bb = J + dj, c = K + dk;
+                  if (a < 0 || a >= C.nx || bb < 0 || bb >= C.ny || c < 0 || c >= C.nz) continue;
+                  const long Q = C.index(a, bb, c);
+                  if (!dead[Q]) src.push_back(Q);
+                }
+          if (src.empty()) continue;
+          C.ext_cell.push_back(P);
+          C.ext_w.push_back(1.0f / static_cast<float>(src.size()));
+          C.ext_src.insert(C.ext_src.end(), src.begin(), src.end());
+          C.ext_ptr.push_back(static_cast<int>(C.ext_src.size()));
         }
     // Interpolation tables of the fine level F from C (see Level::pidx).
     {
@@ -527,12 +554,28 @@ void Poisson::vcycle(int l) {
   times.smooth += now() - t0;
   t0 = now();
   restrict_to(l);
+  Level& C = lv_[l + 1];
+  {  // E^T: the residual restricted into dead cells goes to their fluid neighbours
+    float* bc = C.b.data();
+    for (std::size_t m = 0; m < C.ext_cell.size(); ++m) {
+      const float v = bc[C.ext_cell[m]] * C.ext_w[m];
+      for (int q = C.ext_ptr[m]; q < C.ext_ptr[m + 1]; ++q) bc[C.ext_src[q]] += v;
+      bc[C.ext_cell[m]] = 0.0f;
+    }
+  }
   times.restrict_ += now() - t0;
   vcycle(l + 1);
+  {  // E: dead cells take the mean of their fluid neighbours before the prolongation
+    float* xcv = C.x.data();
+    for (std::size_t m = 0; m < C.ext_cell.size(); ++m) {
+      float v = 0.0f;
+      for (int q = C.ext_ptr[m]; q < C.ext_ptr[m + 1]; ++q) v += xcv[C.ext_src[q]];
+      xcv[C.ext_cell[m]] = v * C.ext_w[m];
+    }
+  }
   // Post-smoothing leg: prolongation (linear interpolation between coarse cell centres, tensor
   // product), then colours B,R nu times.
   t0 = now();
-  Level& C = lv_[l + 1];
   const float* xc = C.x.data();
   const int* px = L.pidx[0].data();
   const int* py = L.pidx[1].data();
@@ -632,7 +675,7 @@ std::array<double, N> reduce_rows_n(const Level& L, F&& row_sums) {
 }  // namespace
 
 SolveStats Poisson::solve(std::vector<double>& x, std::vector<double>& b, double tol,
-                          int max_iter, double scale) {
+                          int max_iter, double scale, double rel_tol) {
   SolveStats st;
   Level& L = lv_[0];
   const long sy = L.sy, sz = L.sz;
@@ -670,6 +713,8 @@ SolveStats Poisson::solve(std::vector<double>& x, std::vector<double>& b, double
   double rn = std::sqrt(dot(cg_r_, cg_r_, 0));
   st.initial_residual = rn / bnorm;
   st.final_residual = st.initial_residual;
+  // the absolute target, or rel_tol of the initial residual where that is reached first
+  const double target = std::max(tol * bnorm, rel_tol * rn);
   if (rn <= tol * bnorm) {
     st.converged = true;
     times.cg_vector += now() - tv;
@@ -854,7 +899,7 @@ SolveStats Poisson::solve(std::vector<double>& x, std::vector<double>& b, double
     st.iterations = it;
     st.final_residual = rn / bnorm;
     ++times.iterations;
-    if (rn <= tol * bnorm) {
+    if (rn <= target) {
       st.converged = true;
       break;
     }

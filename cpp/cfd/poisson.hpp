@@ -74,6 +74,16 @@ struct Level {
   std::vector<float> fcx, fcy, fcz, fdiag, finv;
   std::vector<float> x, b, r;
   std::vector<float> tmp1, tmp2;  // axis-by-axis restriction
+  // Extension into dead cells (coarse levels only): a coarse cell all of whose children are
+  // solid has no coupling (diag 1) and would hold 0, which the linear prolongation would blend
+  // into the fluid cells next to the body (a Dirichlet 0 where the body is a Neumann wall).
+  // E sets each dead cell that touches fluid cells to the mean of its fluid neighbours (face
+  // neighbours, else the 26 neighbours) before the prolongation, and E^T moves the restricted
+  // residual of those dead cells onto the same neighbours: dead cell ext_cell[m] takes
+  // ext_src[ext_ptr[m] .. ext_ptr[m+1]) with weight ext_w[m] each.
+  std::vector<long> ext_cell, ext_src;
+  std::vector<int> ext_ptr;
+  std::vector<float> ext_w;
   long index(int i, int j, int k) const { return (i + 1) + sy * (j + 1) + sz * (k + 1); }
 };
 
@@ -112,12 +122,13 @@ class Poisson {
              std::vector<double> cy, std::vector<double> cz, const std::vector<double>& extra,
              const std::vector<std::uint8_t>& solid);
   // Solve A x = b (b padded, fine level); x holds the initial guess and receives the result.
-  // Stops at ||r||_2 <= tol max(||b||_2, scale) or after max_iter iterations (converged =
-  // false). scale >= 0 is a floor of the normalisation (the gas solver passes 1e-3 of the norm
+  // Stops at ||r||_2 <= max(tol max(||b||_2, scale), rel_tol ||r_0||_2) or after max_iter
+  // iterations (converged = false). rel_tol > 0 is OpenFOAM's "relTol" (stop once the residual
+  // fell by that factor from its initial value), for the non-final PISO correctors. scale >= 0 is a floor of the normalisation (the gas solver passes 1e-3 of the norm
   // of the cell sums of |face flux|): without it a nearly divergence-free U~ (b -> 0, a
   // developed channel) would demand a residual below round-off.
   SolveStats solve(std::vector<double>& x, std::vector<double>& b, double tol, int max_iter,
-                   double scale = 0.0);
+                   double scale = 0.0, double rel_tol = 0.0);
   // y = A x on level l (x ghosts filled inside).
   void apply(int l, std::vector<double>& x, std::vector<double>& y);
   bool singular() const { return singular_; }

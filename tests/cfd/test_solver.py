@@ -54,6 +54,65 @@ def test_multigrid_pcg_converges_grid_independently(sides):
     assert np.linalg.norm(res) <= 1.01e-10 * np.linalg.norm(b)
 
 
+def test_multigrid_nozzle_body_converges_like_open_box():
+    """The nozzle body must not slow the multigrid down: the default nozzle's pressure system on
+    a 0.37 mm grid (49 x 49 x 71, the body's thin cone walls make whole coarse cells solid),
+    a smooth right-hand side, to 1e-6: at most one iteration more than the same grid without the
+    body. Measured 10 with the body and 10 without; without the extension of the coarse
+    correction into the solid coarse cells (cpp/cfd/poisson.hpp, Level::ext_cell) it took 13:
+    the prolongation blended the zero of the dead coarse cells into the fluid next to the body,
+    as if the wall held p = 0 instead of a zero gradient."""
+    from powderstream.case import Case
+
+    case = Case.default()
+    grid_spec = case.domain.grid.model_copy(update={"spacing": 0.37e-3})
+    case = case.model_copy(update={"domain": case.domain.model_copy(update={"grid": grid_spec})})
+    s = FlowSolver.from_case(case)
+    g = s.grid
+    sides = [{"wall": 0, "free": 1, "periodic": 2}[s.boundaries[k]] for k in ("x-", "x+", "y-", "y+", "z-", "z+")]
+    zz, yy, xx = np.meshgrid(*[np.linspace(0, 1, n) for n in g.shape], indexing="ij")
+    b = np.sin(3 * xx) * np.cos(2 * yy) * np.sin(4 * zz)
+    its = {}
+    for label, solid in (("body", s._solid), ("open", np.zeros(g.shape, bool))):
+        rhs = np.where(solid, 0.0, b)
+        x, res, it, rel, conv, levels = _poisson(g, sides, rhs, solid, tol=1e-6)
+        assert conv and rel <= 1e-6
+        its[label] = it
+    assert its["body"] <= its["open"] + 1, its
+
+
+def test_relative_tolerance_only_loosens_non_final_correctors():
+    """pressure_relative_tolerance (OpenFOAM's relTol, 0.05 as icoFoam's tutorials): the first
+    of two correctors stops once its residual fell 20x, the last still solves to the tolerance,
+    so every step stays divergence free to it (the bound of
+    test_divergence_after_each_step_below_tolerance) and needs fewer iterations in all. The flow
+    differs from the all-tight run only through the intermediate pressure: after 20 steps of the
+    16^3 cavity from rest by < 1e-3 of the lid speed (measured 1.0e-5; first-corrector
+    iterations 40 against 84, last-corrector 72 in both)."""
+    out = {}
+    for rel in (0.0, 0.05):
+        s = _cavity(16, pressure_relative_tolerance=rel)
+        vol = s.grid.cell_volumes()
+        its = [0, 0]
+        for _ in range(20):
+            info = s.step()
+            its = [its[0] + info.iterations[0], its[1] + info.iterations[1]]
+            assert info.residuals[-1] <= 1e-6
+            fx, fy, fz = s.face_fluxes()
+            mag = (np.abs(fx[:, :, 1:]) + np.abs(fx[:, :, :-1]) + np.abs(fy[:, 1:]) + np.abs(fy[:, :-1])
+                   + np.abs(fz[1:]) + np.abs(fz[:-1]))
+            assert np.linalg.norm(s.divergence() * vol) <= 2e-6 * np.linalg.norm(mag)
+        out[rel] = (its, np.array(s.u))
+    assert out[0.05][0][0] < out[0.0][0][0]
+    assert np.abs(out[0.05][1] - out[0.0][1]).max() < 1e-3
+
+
+def test_relative_tolerance_out_of_range_refused():
+    g = Grid.uniform((0, 0, 0), (1, 1, 1), (4, 4, 4))
+    with pytest.raises(CaseError, match="cfd.pressure_relative_tolerance"):
+        FlowSolver(g, 0.01, pressure_relative_tolerance=1.0)
+
+
 @pytest.mark.parametrize("correctors", [1, 2, 3, 4, 6, 8, 10])
 def test_piso_stability_region(correctors):
     """The claim of cpp/cfd/flow.hpp: predictor + m correctors amplify a Fourier mode by

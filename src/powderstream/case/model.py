@@ -621,6 +621,12 @@ class CFDSpec(Section):
     max_timestep: Q("s", gt=0, le=1.0, help="upper bound of the gas time step") = 1e-5
     piso_correctors: Int(ge=1, le=10, help="PISO pressure corrector steps") = 2
     pressure_tolerance: Dimless(gt=0, lt=1, help="relative tolerance of the pressure solve") = 1e-6
+    pressure_relative_tolerance: Dimless(
+        ge=0, lt=1,
+        help="OpenFOAM's relTol for the non-final PISO correctors: their pressure solve also stops once its "
+        "residual fell by this factor (as icoFoam's tutorials, 0.05); the last corrector always solves to "
+        "pressure_tolerance; 0 = every corrector to pressure_tolerance",
+    ) = 0.05
     pressure_max_iterations: Int(ge=1, le=100000, help="iteration limit of the pressure solve") = 500
     steady_tolerance: Dimless(gt=0, lt=1, help="steady gas state: relative change per step to stop") = 1e-5
     steady_max_steps: Int(ge=0, le=10_000_000, help="steady gas state: step limit (0 = no steady start)") = 20000

@@ -246,6 +246,7 @@ def build_nozzle_solver(cls: Any, case: Any, nozzle: Any | None = None, grid: Gr
         grid, nu, boundaries=boundaries, solid=solid,
         courant=case.cfd.courant, max_timestep=case.cfd.max_timestep,
         correctors=case.cfd.piso_correctors, pressure_tolerance=case.cfd.pressure_tolerance,
+        pressure_relative_tolerance=case.cfd.pressure_relative_tolerance,
         pressure_max_iterations=case.cfd.pressure_max_iterations,
         reference_pressure=case.cfd.reference_pressure / rho,
         speed_limit=100.0 * u_max, convection=case.cfd.convection,

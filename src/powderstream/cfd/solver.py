@@ -85,6 +85,9 @@ class FlowSolver:
     a periodic axis of ``grid`` forces "periodic"); ``wall_velocity`` maps sides to (3,) [m/s]
     (a cavity lid); ``solid`` (nz, ny, nx) bool; ``courant`` in (0, 1]; ``max_timestep`` [s];
     ``correctors`` >= 2; ``pressure_tolerance`` (relative residual of each pressure solve);
+    ``pressure_relative_tolerance`` (OpenFOAM's relTol: the non-final correctors' solves also
+    stop once their residual fell by this factor; 0, the default here, solves every corrector
+    to ``pressure_tolerance``; the last corrector always is);
     ``reference_pressure`` kinematic p0 [m^2/s^2] of the free sides (a number or a dict per side); ``speed_limit`` [m/s] above which a run counts
     as diverged; ``keys`` maps the parameter names to case keys for error messages;
     ``convection`` "limited" (van Leer TVD, bounded, Courant <= 0.5; the default) or "linear"
@@ -103,6 +106,7 @@ class FlowSolver:
         max_timestep: float = 1e-5,
         correctors: int = 2,
         pressure_tolerance: float = 1e-6,
+        pressure_relative_tolerance: float = 0.0,
         pressure_max_iterations: int = 500,
         reference_pressure: float | dict[str, float] = 0.0,
         speed_limit: float | None = None,
@@ -115,6 +119,7 @@ class FlowSolver:
             "max_timestep": "cfd.max_timestep",
             "correctors": "cfd.piso_correctors",
             "pressure_tolerance": "cfd.pressure_tolerance",
+            "pressure_relative_tolerance": "cfd.pressure_relative_tolerance",
             "pressure_max_iterations": "cfd.pressure_max_iterations",
             "convection": "cfd.convection",
         }
@@ -140,6 +145,9 @@ class FlowSolver:
             )
         if not (0.0 < pressure_tolerance < 1.0):
             raise CaseError(k["pressure_tolerance"], pressure_tolerance, "accepted range: 0 < tol < 1")
+        if not (0.0 <= pressure_relative_tolerance < 1.0):
+            raise CaseError(k["pressure_relative_tolerance"], pressure_relative_tolerance,
+                            "accepted range: 0 <= relative tolerance < 1")
         if int(pressure_max_iterations) < 1:
             raise CaseError(k["pressure_max_iterations"], pressure_max_iterations, "accepted range: >= 1")
         self.grid = grid
@@ -178,6 +186,7 @@ class FlowSolver:
         prm.max_dt = float(max_timestep)
         prm.correctors = int(correctors)
         prm.p_tol = float(pressure_tolerance)
+        prm.p_rel_tol = float(pressure_relative_tolerance)
         prm.p_max_iter = int(pressure_max_iterations)
         if isinstance(reference_pressure, dict):
             p0 = [float(reference_pressure.get(s, 0.0)) for s in SIDES]
@@ -400,7 +409,7 @@ class FlowSolver:
             "nu": np.array(self.nu),
             "params": np.array([self.params.courant, self.params.max_dt, self.params.correctors,
                                 self.params.p_tol, self.params.p_max_iter,
-                                self.params.speed_limit]),
+                                self.params.speed_limit, self.params.p_rel_tol]),
             "p0": np.array(self.params.p0),
             "convection": np.array(self.convection),
             **({} if self.steady_max_time is None else {"steady_max_time": np.array(self.steady_max_time)}),
@@ -428,6 +437,8 @@ class FlowSolver:
             solid=d["solid"], courant=float(prm[0]), max_timestep=float(prm[1]),
             correctors=int(prm[2]), pressure_tolerance=float(prm[3]),
             pressure_max_iterations=int(prm[4]), speed_limit=float(prm[5]),
+            # states saved before the relative tolerance existed solved every corrector to tol
+            pressure_relative_tolerance=float(prm[6]) if len(prm) > 6 else 0.0,
             reference_pressure={side: float(v) for side, v in zip(SIDES, d["p0"])},
             convection=str(d["convection"]) if "convection" in d else "linear",
         )

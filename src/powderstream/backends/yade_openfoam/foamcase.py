@@ -70,6 +70,7 @@ class FoamCaseSpec:
     coupled: bool = True
     piso_correctors: int = 2
     pressure_tolerance: float = 1e-6
+    pressure_relative_tolerance: float = 0.05   # relTol of the non-final correctors (p; pFinal 0)
     pressure_max_iterations: int = 500
     write_every: int = 0                    # write fields every N steps; 0 = only at the end
     ranks: int = 1
@@ -215,8 +216,9 @@ def fv_solution(spec: FoamCaseSpec) -> dict:
                                              "faceAreaPair", "mergeLevels": 1,
                                              "cacheAgglomeration": True},
          # OpenFOAM's residual is normalised (scale-free), so the case's tolerance applies as is;
-         # the intermediate correctors stop at 1 % of the initial residual, the final at tol.
-         "tolerance": spec.pressure_tolerance, "relTol": 0.01,
+         # the intermediate correctors also stop at relTol of the initial residual (the case's
+         # cfd.pressure_relative_tolerance, as the native solver), the final one at tol.
+         "tolerance": spec.pressure_tolerance, "relTol": spec.pressure_relative_tolerance,
          "maxIter": spec.pressure_max_iterations}
     p_final = dict(p, relTol=0.0)
     return {
