@@ -325,33 +325,67 @@ void Flow::fill_ghosts(std::vector<double>* v) {
 
 void Flow::face_forces(double dt) {
   const double* F = force.data();
+  const long cell_sy = g.nx, cell_sz = static_cast<long>(g.nx) * g.ny;
   for (int c = 0; c < 3; ++c) {
-    const long sc = stride(c);
     const int nc = n(c);
     const bool per = sides[2 * c] == static_cast<int>(Side::periodic);
+    const long cs = c == 0 ? 1 : (c == 1 ? cell_sy : cell_sz);  // cell stride along c
     double* B = base[c].data();
     const double* U = old[c].data();
     const std::uint8_t* fl = flag[c].data();
     const double* hc = h[c].data() + 1;
     const int mx = g.nx + (c == 0), my = g.ny + (c == 1), mz = g.nz + (c == 2);
+    // One face, any position (the boundary faces f = 0, n of the axis and the row ends).
+    auto face = [&](int i, int j, int k) {
+      const long P = g.index(i, j, k);
+      B[P] = U[P] / dt;
+      if (fl[P] & kNotSolved) return;
+      const int ia[3] = {i, j, k};
+      const int f = ia[c];
+      int lo[3] = {i, j, k};
+      lo[c] = f == 0 ? (per ? nc - 1 : 0) : f - 1;
+      const std::size_t cR = (static_cast<std::size_t>(k) * g.ny + j) * g.nx + i;
+      const std::size_t cL = (static_cast<std::size_t>(lo[2]) * g.ny + lo[1]) * g.nx + lo[0];
+      const double hl = hc[f - 1], hr = hc[f];
+      B[P] += (F[3 * cL + c] * hl + F[3 * cR + c] * hr) / (hl + hr);
+    };
 #pragma omp parallel for collapse(2) schedule(static) if (parallel())
     for (int k = 0; k < mz; ++k)
-      for (int j = 0; j < my; ++j)
-        for (int i = 0; i < mx; ++i) {
-          const long P = g.index(i, j, k);
-          B[P] = U[P] / dt;
-          if (fl[P] & kNotSolved) continue;
-          int ia[3] = {i, j, k};
-          const int f = ia[c];
-          int lo[3] = {i, j, k};
-          lo[c] = f == 0 ? (per ? nc - 1 : 0) : f - 1;
-          const std::size_t cR = (static_cast<std::size_t>(k) * g.ny + j) * g.nx + i;
-          const std::size_t cL = (static_cast<std::size_t>(lo[2]) * g.ny + lo[1]) * g.nx + lo[0];
-          const double hl = hc[f - 1], hr = hc[f];
-          const double fc = (F[3 * cL + c] * hl + F[3 * cR + c] * hr) / (hl + hr);
-          B[P] += fc;
-          (void)sc;
+      for (int j = 0; j < my; ++j) {
+        const int fr = c == 1 ? j : (c == 2 ? k : 1);  // the row's face index along c (c > 0)
+        if (fr == 0 || fr == nc) {
+          for (int i = 0; i < mx; ++i) face(i, j, k);
+          continue;
         }
+        // Interior faces (1 <= f <= n-1): both cells exist, no wrap; the same arithmetic as
+        // face() as selects, so that the loop vectorises.
+        const int i0 = c == 0 ? 1 : 0, i1 = c == 0 ? g.nx : mx;
+        for (int i = 0; i < i0; ++i) face(i, j, k);
+        for (int i = i1; i < mx; ++i) face(i, j, k);
+        const long P0 = g.index(0, j, k);
+        const long C0 = (static_cast<long>(k) * g.ny + j) * g.nx;
+        const double* __restrict Fc = F + c;
+        double* __restrict Bp = B + P0;
+        const double* __restrict Up = U + P0;
+        const std::uint8_t* __restrict fp = fl + P0;
+        if (c == 0) {
+#pragma omp simd
+          for (int i = i0; i < i1; ++i) {
+            const double hl = hc[i - 1], hr = hc[i];
+            const double fc = (Fc[3 * (C0 + i - 1)] * hl + Fc[3 * (C0 + i)] * hr) / (hl + hr);
+            const double b0 = Up[i] / dt;
+            Bp[i] = (fp[i] & kNotSolved) ? b0 : b0 + fc;
+          }
+        } else {
+          const double hl = hc[fr - 1], hr = hc[fr];
+#pragma omp simd
+          for (int i = i0; i < i1; ++i) {
+            const double fc = (Fc[3 * (C0 + i - cs)] * hl + Fc[3 * (C0 + i)] * hr) / (hl + hr);
+            const double b0 = Up[i] / dt;
+            Bp[i] = (fp[i] & kNotSolved) ? b0 : b0 + fc;
+          }
+        }
+      }
   }
 }
 
@@ -738,15 +772,22 @@ void Flow::correct(const std::vector<double>& ph_in) {
       for (int j = 0; j < my; ++j) {
         const long P0 = g.index(0, j, k);
         const int jk[3] = {0, j, k};
-        for (int i = 0; i < mx; ++i) {
-          const long P = P0 + i;
-          const std::uint8_t f = fl[P];
-          if (f & (kFixed | kDup)) {
-            U[P] = T[P];
-            continue;
+        // fixed faces and periodic duplicates keep U~ (a select: the loop vectorises)
+        if (c == 0) {
+#pragma omp simd
+          for (int i = 0; i < mx; ++i) {
+            const long P = P0 + i;
+            const double v = T[P] - (x[P] - x[P - sc]) * idc[i] * IA[P];
+            U[P] = (fl[P] & (kFixed | kDup)) ? T[P] : v;
           }
-          const int ic = c == 0 ? i : jk[c];
-          U[P] = T[P] - (x[P] - x[P - sc]) * idc[ic] * IA[P];
+        } else {
+          const double idr = idc[jk[c]];
+#pragma omp simd
+          for (int i = 0; i < mx; ++i) {
+            const long P = P0 + i;
+            const double v = T[P] - (x[P] - x[P - sc]) * idr * IA[P];
+            U[P] = (fl[P] & (kFixed | kDup)) ? T[P] : v;
+          }
         }
       }
   }
@@ -887,12 +928,20 @@ StepInfo Flow::step(double dt_in) {
     for (int k = 0; k < mz; ++k)
       for (int j = 0; j < my; ++j) {
         const long P0 = g.index(0, j, k);
+        long bad = 0;  // |u| <= DBL_MAX is false for NaN and inf; max is order independent
+        double vm = vmax, dm = dmax;
+#pragma omp simd reduction(max : vm, dm) reduction(+ : bad)
         for (int i = 0; i < mx; ++i) {
           const double u = U[P0 + i];
-          if (!std::isfinite(u)) finite = false;
-          vmax = std::max(vmax, std::fabs(u));
-          if (!(fl[P0 + i] & kNotSolved)) dmax = std::max(dmax, std::fabs(u - O[P0 + i]));
+          const double a = std::fabs(u);
+          bad += !(a <= 1.7976931348623157e308);
+          vm = std::max(vm, a);
+          const double d = (fl[P0 + i] & kNotSolved) ? 0.0 : std::fabs(u - O[P0 + i]);
+          dm = std::max(dm, d);
         }
+        vmax = vm;
+        dmax = dm;
+        if (bad) finite = false;
       }
   }
   if (!finite || vmax > prm.speed_limit) {
