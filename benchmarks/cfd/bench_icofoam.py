@@ -4,8 +4,10 @@
 Problem (/work/shared/peers/README.md, "CFD"): 3-D lid-driven cavity, cube of side 0.1 m, n^3
 uniform cells, lid (y = 0.1 m) at 1 m/s along x, nu = 0.01 m^2/s (Re = 10), dt = 5e-4 s, 10
 steps from rest, PISO with 2 correctors; icoFoam: p by GAMG (GaussSeidel) tolerance 1e-6 relTol
-0.05 (pFinal relTol 0), U by smoothSolver symGaussSeidel 1e-5; ours: pressure MG-PCG to a
-relative residual of 1e-6 per corrector. Both on one core, one after the other.
+0.05 (pFinal relTol 0), U by smoothSolver symGaussSeidel 1e-5; ours: pressure MG-PCG with the
+same rule (``cfd.pressure_relative_tolerance`` 0.05 on the first corrector, a relative residual
+of 1e-6 on the last), and for reference also every corrector to 1e-6 ("tight"). Both on one
+core, one after the other.
 
 Also: the 7-point stencil sweep of the peers' roofline (/work/shared/peers/roofline/stencil.c,
 compiled and run here) against our pressure-operator sweep, and the default nozzle's gas flow.
@@ -194,14 +196,17 @@ def timed_steps(s: FlowSolver, steps: int, dt: float | None, threads: int = 1) -
             "profile_s_per_step": prof}
 
 
-def cavity_solver(n: int) -> FlowSolver:
+REL_TOL = 0.05  # icoFoam's relTol of the non-final corrector (the fvSolution above)
+
+
+def cavity_solver(n: int, rel_tol: float = REL_TOL) -> FlowSolver:
     g = Grid.uniform((0, 0, 0), (L, L, L), (n, n, n))
     return FlowSolver(g, NU, wall_velocity={"y+": (U_LID, 0.0, 0.0)}, max_timestep=DT, courant=1.0,
-                      convection="linear", pressure_tolerance=1e-6)
+                      convection="linear", pressure_tolerance=1e-6, pressure_relative_tolerance=rel_tol)
 
 
-def run_ours(n: int, threads: int = 1) -> dict:
-    s = cavity_solver(n)
+def run_ours(n: int, threads: int = 1, rel_tol: float = REL_TOL) -> dict:
+    s = cavity_solver(n, rel_tol)
     res = timed_steps(s, STEPS, DT, threads)
     if threads == 1:
         res["U"] = s.cell_velocity().reshape(-1, 3)
@@ -282,10 +287,13 @@ def run_nozzle(work: Path, threads: tuple[int, ...] = (1, 2)) -> dict:
                 shutil.rmtree(p)
             log, wall = icofoam(d, ranks)
         out[f"icofoam_{ranks}"] = foam_rates(log, cells, ranks)
-        s = FlowSolver.from_case(case)
+        s = FlowSolver.from_case(case)  # cfd.pressure_relative_tolerance 0.05, as the foam case
         if s.grid.cells != cells:
             raise RuntimeError(f"grid mismatch: ours {s.grid.cells} cells, OpenFOAM block {cells}")
         out[f"ours_{ranks}"] = timed_steps(s, NOZZLE_STEPS, dt, ranks)
+        if ranks == 1:
+            tight = case.model_copy(update={"cfd": case.cfd.model_copy(update={"pressure_relative_tolerance": 0.0})})
+            out["ours_tight_1"] = timed_steps(FlowSolver.from_case(tight), NOZZLE_STEPS, dt, 1)
         out[f"speedup_{ranks}"] = out[f"ours_{ranks}"]["cell_steps_per_s"] / out[f"icofoam_{ranks}"]["cell_steps_per_s"]
         print(f"nozzle {ranks}: ours {out[f'ours_{ranks}']['cell_steps_per_s']:.3g}, icoFoam "
               f"{out[f'icofoam_{ranks}']['cell_steps_per_s']:.3g} cell-steps/s", flush=True)
@@ -383,11 +391,14 @@ def main() -> None:
             for n in args.sizes:
                 foam = run_icofoam(n, work)
                 ours = run_ours(n)
+                tight = run_ours(n, rel_tol=0.0)
+                tight.pop("U")
                 diff = np.abs(ours.pop("U") - foam.pop("U")).max() / U_LID
                 key = f"{n}^3, nu={nu:g} (Re {U_LID * L / nu:g})"
                 result["cavity"][key] = {
                     "n": n, "nu": nu, "viscous_number": nu * DT * 3 * 4 / (L / n) ** 2,
                     "icofoam": foam, "ours": ours, "speedup": ours["cell_steps_per_s"] / foam["cell_steps_per_s"],
+                    "ours_tight": tight, "speedup_tight": tight["cell_steps_per_s"] / foam["cell_steps_per_s"],
                     "max_velocity_difference_over_lid": float(diff),
                 }
                 print(key, json.dumps({k: v for k, v in result["cavity"][key].items() if k != "ours"}), flush=True)
@@ -420,18 +431,22 @@ def write_md(result: dict, out: Path) -> None:
              f"{result['machine_load_1min_end']:.1f} at the end (shared 2-core machine: absolute numbers are noisy, "
              "each ratio is measured in the same sitting). One core each: process CPU time per step "
              "(icoFoam's ExecutionTime), steps 2..N.", "",
-             "| cavity | nu dt sum 4/h^2 | icoFoam cell-steps/s | ours cell-steps/s | speed-up | p iterations (foam / ours) | max abs(u - u_foam) / U |",
-             "|---|---|---|---|---|---|---|"]
+             "Both solve the non-final corrector to relTol 0.05 and the last to 1e-6; \"tight\" is ours with every "
+             "corrector to 1e-6 (`cfd.pressure_relative_tolerance = 0`).", "",
+             "| cavity | nu dt sum 4/h^2 | icoFoam cell-steps/s | ours cell-steps/s | speed-up | ours tight | speed-up tight | p iterations per solve (foam / ours / tight) | max abs(u - u_foam) / U |",
+             "|---|---|---|---|---|---|---|---|---|"]
     for n, r in result["cavity"].items():
+        tt = r.get("ours_tight", {})
         lines.append(f"| {n} | {r['viscous_number']:.3g} | {r['icofoam']['cell_steps_per_s']:.3g} | {r['ours']['cell_steps_per_s']:.3g} | "
-                     f"{r['speedup']:.1f}x | {r['icofoam']['p_iterations_mean']:.1f} / {r['ours']['p_iterations_mean']:.1f} | "
+                     f"{r['speedup']:.1f}x | {tt.get('cell_steps_per_s', float('nan')):.3g} | {r.get('speedup_tight', float('nan')):.1f}x | "
+                     f"{r['icofoam']['p_iterations_mean']:.1f} / {r['ours']['p_iterations_mean']:.1f} / {tt.get('p_iterations_mean', float('nan')):.1f} | "
                      f"{r['max_velocity_difference_over_lid']:.2e} |")
     if "nozzle_default" in result:
         z = result["nozzle_default"]
         lines += ["", f"Default nozzle gas flow (`Case.default()`, {z['cells']} cells of the block grid, icoFoam on the "
                   f"repository's translation with the body cut out: {z['mesh'].get('cells', '?')} fluid cells), "
                   f"from rest, {z['steps']} steps of dt = {z['dt']:.4g} s, van Leer convection in both, GAMG "
-                  "tolerance 1e-6 (relTol 0.05, final 0) vs our MG-PCG 1e-6 in every corrector:", "",
+                  "tolerance 1e-6 (relTol 0.05, final 0) vs our MG-PCG with the same rule:", "",
                   "| threads / ranks | icoFoam cell-steps/s | ours cell-steps/s | speed-up | p iterations (foam / ours) | clock |",
                   "|---|---|---|---|---|---|"]
         for ranks in (1, 2):
@@ -440,6 +455,11 @@ def write_md(result: dict, out: Path) -> None:
             f, o = z[f"icofoam_{ranks}"], z[f"ours_{ranks}"]
             lines.append(f"| {ranks} | {f['cell_steps_per_s']:.3g} | {o['cell_steps_per_s']:.3g} | {z[f'speedup_{ranks}']:.1f}x | "
                          f"{f['p_iterations_mean']:.1f} / {o['p_iterations_mean']:.1f} | {o['clock']} |")
+        if "ours_tight_1" in z:
+            o = z["ours_tight_1"]
+            lines.append(f"| 1, ours tight | {z['icofoam_1']['cell_steps_per_s']:.3g} | {o['cell_steps_per_s']:.3g} | "
+                         f"{o['cell_steps_per_s'] / z['icofoam_1']['cell_steps_per_s']:.1f}x | "
+                         f"{z['icofoam_1']['p_iterations_mean']:.1f} / {o['p_iterations_mean']:.1f} | {o['clock']} |")
         lines.append(f"\n1-min load average before the nozzle runs: {result['machine_load_1min_nozzle']:.1f}"
                      + (f", before the 2-thread rerun: {result['machine_load_1min_nozzle_2']:.1f}"
                         if "machine_load_1min_nozzle_2" in result else "") + ".")
@@ -464,24 +484,25 @@ def write_md(result: dict, out: Path) -> None:
         it = p["pressure_iterations"] / max(1, p["pressure_solves"])
         lines += ["## What limits the rest", "",
                   f"- The pressure solve is {100 * p['pressure'] / t:.0f} % of a nozzle step ({it:.1f} CG iterations per "
-                  "corrector, each to a relative residual of 1e-6 in both correctors; icoFoam solves its first corrector "
-                  "only to relTol 0.05). Per iteration it moves about 200 B per cell: about 130 B in the double CG passes "
-                  "(direction update fused with q = A d: d, x, the four operator arrays, q; the residual update with "
-                  "the single-precision V-cycle input; the reductions r.z, q.z) and about 70 B in the V-cycle (two "
-                  "fused single-precision passes over level 0, the restriction, the coarser levels), whose red-black "
-                  "half-sweeps also compute the cells of the other colour (blended, so that they vectorise). Fewer "
-                  "bytes or fewer iterations are the levers left: more smoothing sweeps per V-cycle (tried: 3 and 4 cut "
-                  "the iterations from 12 to 10 and 9 per step, not the time), a single-precision operator in CG "
-                  "(not done: the outer CG stays double), icoFoam's loose first corrector (not done: it changes the "
-                  "result beyond the solver tolerance).",
+                  "solve: about 1 in the first corrector (relTol 0.05) and 4-5 in the last, to 1e-6). The multigrid "
+                  "now converges on the nozzle as fast as in an open box (factor ~0.11 per iteration, was 0.25 before "
+                  "the coarse cells inside the body took their fluid neighbours' mean, tests/cfd/test_solver.py). Per "
+                  "iteration it moves about 200 B per cell: about 130 B in the double CG passes (direction update "
+                  "fused with q = A d: d, x, the four operator arrays, q; the residual update with the "
+                  "single-precision V-cycle input; the reductions r.z, q.z) and the V-cycle, whose red-black "
+                  "half-sweeps also compute the cells of the other colour (blended, so that they vectorise: the "
+                  "V-cycle runs at the speed of its arithmetic, not of memory). More smoothing sweeps (3 or 4 per "
+                  "leg) cut the iterations but not the time (measured again after the change above).",
                   f"- The momentum evaluations (3 per step: predictor and 2 correctors) are {100 * p['momentum'] / t:.0f} %: "
-                  "vectorised (4 doubles per instruction), the van Leer limiter's 6 divisions per face dominate.",
+                  "vectorised, the van Leer limiter's 6 divisions per face dominate; each face value is computed "
+                  "by both control volumes that share it (twice the limiter work of a face-based sweep).",
                   f"- Velocity corrections with ghost layers {100 * p['correct'] / t:.0f} %, face forces "
                   f"{100 * p['forces'] / t:.0f} %, state copies and the blow-up guard "
-                  f"{100 * (p['copy_state'] + p['guard']) / t:.0f} %: scalar loops, each one pass over memory.",
-                  "- Two threads share one memory bus and, on this machine, the cores with the other engineers' jobs: "
-                  "the multigrid wavefront is fused only on one thread (a barrier per plane would cost a time slice "
-                  "whenever the partner thread is descheduled); on two threads its stages run one after the other.",
+                  f"{100 * (p['copy_state'] + p['guard']) / t:.0f} %: vectorised single passes over memory, at the "
+                  "bandwidth of the machine (vectorising them changed little).",
+                  "- Two threads share one memory bus: the multigrid wavefront is fused only on one thread (with two "
+                  "threads fusing measured the same on a quiet machine, and a barrier per plane costs a time slice "
+                  "whenever the partner thread is descheduled on a loaded one).",
                   ""]
     if "command_parallel" in result:
         lines += [f"2-thread / 2-rank figures rerun with `{result['command_parallel']}` (1-min load at its end "

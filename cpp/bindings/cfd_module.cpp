@@ -85,6 +85,8 @@ NB_MODULE(_cfd, m) {
       .def("stable_dt", &Flow::stable_dt, "Courant / upper-bound step at the current velocity [s].")
       .def("next_dt", &Flow::next_dt,
            "The step step(0) takes: stable_dt, or the previous step while within 80-100 % of it.")
+      .def_rw("dt_prev", &Flow::dt_prev,
+              "step [s] from p_prev to p (0: the next step starts its pressure solve from p)")
       .def_prop_rw("current_dt", &Flow::current_dt, &Flow::set_current_dt,
                    "dt of the current a_P / pressure matrix [s] (saved with the state so that a "
                    "restart continues with the same step sequence)")
@@ -143,6 +145,7 @@ NB_MODULE(_cfd, m) {
             else if (name == "v") d = f.vel[1].data();
             else if (name == "w") d = f.vel[2].data();
             else if (name == "p") d = f.p.data();
+            else if (name == "p_prev") d = f.p_prev.data();
             else if (name == "iap_u") d = f.iap_view(0);
             else if (name == "til_u") d = f.til[0].data();
             else if (name == "base_u") d = f.base[0].data();

@@ -93,6 +93,7 @@ Flow::Flow(Grid grid, FlowParams p_, std::array<int, 6> sides_,
   }
   p.assign(N, 0.0);
   p_old.assign(N, 0.0);
+  p_prev.assign(N, 0.0);
   phi.assign(N, 0.0);
   rhs.assign(N, 0.0);
   pb.assign(N, 0.0);
@@ -183,7 +184,7 @@ std::size_t Flow::bytes() const {
     s += sizeof(double) * (vel[c].size() + old[c].size() + base[c].size() + til[c].size() +
                            iap[c].size()) +
          flag[c].size();
-  s += sizeof(double) * (p.size() + p_old.size() + phi.size() + rhs.size() + pb.size() +
+  s += sizeof(double) * (p.size() + p_old.size() + p_prev.size() + phi.size() + rhs.size() + pb.size() +
                          extra.size() + force.size()) +
        solid.size();
   return s + poisson.bytes();
@@ -885,6 +886,27 @@ StepInfo Flow::step(double dt_in) {
   correct(phi);
   times.correct += cpu_now() - tm;
   info.t_correct += secs(t0);
+  // Initial guess of the first pressure solve: p extrapolated linearly in time from the last two
+  // steps, p^n + (dt / dt_prev)(p^n - p^(n-1)). Each solve converges to its own stopping rule
+  // from any guess; a better one cuts the first corrector's iterations (default nozzle: 2 -> 1
+  // per step, the last corrector unchanged). Solid cells hold p = 0 in both (decoupled rows).
+  if (dt_prev > 0.0 && p_prev.size() == p.size()) {
+    tp = cpu_now();
+    const double r = dt / dt_prev;
+    double* __restrict ph = phi.data();
+    const double* __restrict pn = p.data();
+    const double* __restrict pp = p_prev.data();
+    // interior cells only: the ghosts of phi keep the values the predictor's correction set
+    // (p_prev's ghosts are not part of a saved state)
+#pragma omp parallel for collapse(2) schedule(static) if (parallel())
+    for (int k = 0; k < g.nz; ++k)
+      for (int j = 0; j < g.ny; ++j) {
+        const long P0 = g.index(0, j, k);
+#pragma omp simd
+        for (int i = 0; i < g.nx; ++i) ph[P0 + i] = pn[P0 + i] + r * (pn[P0 + i] - pp[P0 + i]);
+      }
+    times.copy_state += cpu_now() - tp;
+  }
   for (int corr = 0; corr < prm.correctors; ++corr) {
     t0 = clk::now();
     double tm2 = cpu_now();
@@ -953,6 +975,8 @@ StepInfo Flow::step(double dt_in) {
                              : std::string("non-finite velocity"));
     throw DivergenceError(os.str());
   }
+  p_prev = p_old;  // p^n (a copy, not a swap: Python holds views of the buffer)
+  dt_prev = dt;
   p = phi;
   times.guard += cpu_now() - tp;
   info.change = vmax > 0.0 ? dmax / vmax : 0.0;

@@ -29,7 +29,8 @@
 // pressure on free boundaries; the multigrid hierarchy is rebuilt only when dt changes), and
 // corrects u = U~ - grad p / a_P, divergence free to the solver tolerance (the non-final
 // correctors may stop earlier, at FlowParams::p_rel_tol of their initial residual, as icoFoam's
-// relTol: their pressure only feeds the next corrector's H). Converged, this is
+// relTol: their pressure only feeds the next corrector's H). The first solve starts from p
+// extrapolated in time, p^n + (dt/dt_prev)(p^n - p^(n-1)). Converged, this is
 // implicit Euler; with m correctors each Fourier mode is amplified by
 //   G = (1/A) sum_{j<=m} J^j + J^(m+1),  A = dt a_P,  J = dt (viscous off-diagonal - convection)/A,
 // which is stable at any diffusion number for Courant numbers (sum over axes of |u| dt / h)
@@ -147,6 +148,10 @@ class Flow {
   std::vector<double> base[3];  // u^n + dt f at the faces
   std::vector<double> til[3];   // U~
   std::vector<double> p, p_old, phi, rhs, pb, extra;
+  // Pressure of the step before the last one and the step that led from it [s]: the first
+  // pressure solve starts from p^n + (dt / dt_prev)(p^n - p_prev) (dt_prev = 0: from p^n).
+  std::vector<double> p_prev;
+  double dt_prev = 0.0;
   std::vector<double> force;    // (nz, ny, nx, 3) cell-centred body force [m/s^2]
   std::vector<std::uint8_t> solid;  // padded
   std::vector<std::uint8_t> flag[3];

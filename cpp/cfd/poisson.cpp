@@ -339,22 +339,16 @@ inline double now() { return cpu_now(); }
 inline void gs_row(float* __restrict x, const float* __restrict b, const float* __restrict cx,
                    const float* __restrict cy, const float* __restrict cz,
                    const float* __restrict id, long P0, int nx, long sy, long sz, int par) {
-  constexpr int kChunk = 512;
-  float v[kChunk];
-  for (int i0 = 0; i0 < nx; i0 += kChunk) {
-    const int m = std::min(kChunk, nx - i0);
-    const long Q = P0 + i0;
-    const float* __restrict xr = x;
+  // the cells i = par, par + 2, ...: a stride-2 loop (the compiler de-interleaves the loads);
+  // an updated cell reads only cells of the other colour, so the order within the row is free
+  const long Q = P0 + par;
+  const int m = (nx - par + 1) / 2;
 #pragma omp simd
-    for (int i = 0; i < m; ++i) {
-      const long P = Q + i;
-      v[i] = (b[P] + cx[P] * xr[P - 1] + cx[P + 1] * xr[P + 1] + cy[P] * xr[P - sy] +
-              cy[P + sy] * xr[P + sy] + cz[P] * xr[P - sz] + cz[P + sz] * xr[P + sz]) *
-             id[P];
-    }
-    const int p = (i0 + par) & 1;
-#pragma omp simd
-    for (int i = 0; i < m; ++i) x[Q + i] = ((i + p) & 1) ? x[Q + i] : v[i];
+  for (int q = 0; q < m; ++q) {
+    const long P = Q + 2 * q;
+    x[P] = (b[P] + cx[P] * x[P - 1] + cx[P + 1] * x[P + 1] + cy[P] * x[P - sy] +
+            cy[P + sy] * x[P + sy] + cz[P] * x[P - sz] + cz[P + sz] * x[P + sz]) *
+           id[P];
   }
 }
 

@@ -107,6 +107,36 @@ def test_relative_tolerance_only_loosens_non_final_correctors():
     assert np.abs(out[0.05][1] - out[0.0][1]).max() < 1e-3
 
 
+def test_pressure_extrapolation_halves_first_corrector_iterations():
+    """The first pressure solve of a step starts from p extrapolated linearly in time from the
+    last two steps (cpp/cfd/flow.cpp). On the default nozzle's flow (0.37 mm grid, after 30 steps
+    from rest) that halves the first corrector's iterations (measured 10 against 20 over 10
+    steps; the last corrector 50 in both), against the same state stepped with the history
+    dropped (dt_prev = 0: start from p^n) before each step. Both stay divergence free to the
+    tolerance; the flows differ only through the non-final corrector's relTol stop: < 1e-3 of
+    the jet speed (measured 2.4e-4 m/s of 12.6 m/s)."""
+    from powderstream.case import Case
+
+    case = Case.default()
+    grid_spec = case.domain.grid.model_copy(update={"spacing": 0.37e-3})
+    case = case.model_copy(update={"domain": case.domain.model_copy(update={"grid": grid_spec})})
+    a = FlowSolver.from_case(case)
+    for _ in range(30):
+        a.step()
+    b = FlowSolver.from_case(case)
+    b.load_fields(a.state())
+    first = {"extrapolated": 0, "from p": 0}
+    for _ in range(10):
+        ia = a.step()
+        b._flow.dt_prev = 0.0
+        ib = b.step()
+        first["extrapolated"] += ia.iterations[0]
+        first["from p"] += ib.iterations[0]
+        assert ia.residuals[-1] <= 1e-6 and ib.residuals[-1] <= 1e-6
+    assert first["extrapolated"] <= 0.75 * first["from p"], first
+    assert np.abs(np.array(a.u) - np.array(b.u)).max() < 1e-3 * 12.6
+
+
 def test_relative_tolerance_out_of_range_refused():
     g = Grid.uniform((0, 0, 0), (1, 1, 1), (4, 4, 4))
     with pytest.raises(CaseError, match="cfd.pressure_relative_tolerance"):
@@ -236,7 +266,8 @@ def test_profile_accounts_for_the_step():
 
 def test_save_load_continues_identically(tmp_path):
     """A saved and reloaded state continues bit for bit like the uninterrupted run (with the
-    automatic step, whose hysteresis state is part of the saved state)."""
+    automatic step, whose hysteresis state is part of the saved state, and the pressure history
+    of the extrapolated initial guess)."""
     a = _cavity(8)
     for _ in range(5):
         a.step()

@@ -212,6 +212,8 @@ class FlowSolver:
         self.v = self.raw_v[1 : nz + 1, 1 : ny + 2, 1 : nx + 1]
         self.w = self.raw_w[1 : nz + 2, 1 : ny + 1, 1 : nx + 1]
         self.p = self.raw_p[1 : nz + 1, 1 : ny + 1, 1 : nx + 1]
+        # the pressure of the step before (initial guess of the next pressure solve, flow.hpp)
+        self.p_prev = self._flow.raw("p_prev")[1 : nz + 1, 1 : ny + 1, 1 : nx + 1]
         self.body_force = self._flow.force()
         f = [self._flow.raw_flags(c) for c in range(3)]
         self.flags = (
@@ -403,6 +405,7 @@ class FlowSolver:
             "sides": np.array([self.boundaries[s] for s in SIDES]),
             "wall_velocity": np.array([self.wall_velocity[s] for s in SIDES]),
             "u": np.array(self.u), "v": np.array(self.v), "w": np.array(self.w), "p": np.array(self.p),
+            "p_prev": np.array(self.p_prev), "dt_prev": np.array(self._flow.dt_prev),
             "body_force": np.array(self.body_force),
             "time": np.array(self.time), "steps": np.array(self.steps),
             "current_dt": np.array(self._flow.current_dt),
@@ -463,6 +466,13 @@ class FlowSolver:
             self._flow.steps = int(d["steps"])
         if "current_dt" in d:  # the step kept by the dt hysteresis: a restart continues identically
             self._flow.current_dt = float(d["current_dt"])
+        # the pressure history of the next solve's initial guess (a restart continues identically);
+        # without it (an older state, or fields from elsewhere) the next solve starts from p
+        if "p_prev" in d and "dt_prev" in d:
+            self.p_prev[...] = d["p_prev"]
+            self._flow.dt_prev = float(d["dt_prev"])
+        else:
+            self._flow.dt_prev = 0.0
         self.refresh()
 
     # ------------------------------------------------------------------ from a case

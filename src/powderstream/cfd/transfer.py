@@ -137,6 +137,7 @@ def transfer_state(src: Any, dst: Any, *, project: bool = True) -> dict[str, flo
         dst._flow.steps = steps  # the projection is not a step of the simulated flow
         after = float(np.linalg.norm(flux_imbalance(dst)))
     dst.time = src.time
+    dst._flow.dt_prev = 0.0  # no pressure history on the new grid: the next solve starts from p
     return {"imbalance_before": before, "imbalance_after": after, "flux_scale": scale,
             "relative_before": before / scale if scale > 0 else 0.0,
             "relative_after": after / scale if scale > 0 else 0.0}
