@@ -1,21 +1,29 @@
 #!/usr/bin/env python
 # SPDX-License-Identifier: GPL-3.0-or-later
-"""Coupling cost per particle per exchange (locate + interpolate + drag, and the deposit), with its
-breakdown, against baselines measured in the same run, and against one CFD step of the same grid.
+"""Coupling cost per particle per exchange (locate + interpolate + drag, and the deposit), against
+the previous compiled kernel and a numpy implementation measured in the same run, and against one
+CFD step of the same grid.
 
 Goal (issue 5): at most 10 ns per particle per exchange, < 1 % of a coupled step at 1e4 particles.
 
-Baselines in the same run: (a) the same exchange written with numpy (searchsorted + gather of the 8
-lattice values per component, vectorised); (b) optionally the previous compiled kernel, built as a
-separate module ``_coupling_ref`` from an older revision (``--reference-dir``, see README.md).
-One-thread figures are thread CPU time (other processes on a shared machine inflate it less than
-wall time), best of ``--repeat``. Grid: the default case's (72 x 72 x 104 = 539k cells, 0.25 mm,
-uniform). Two particle layouts: ``stream`` (three jets converging to the focus as in the default
-nozzle, in insertion order: what the driver hands over) and ``random`` (uniform over the whole box:
-worst case for the caches).
+Baselines in the same run: (a) the previous compiled kernel, built from an older revision as a
+separate module ``_coupling_ref`` (``--reference-dir``; how: results_exchange.md), called through
+its binding exactly like the current one; (b) the same exchange written with numpy (searchsorted +
+gather of the 8 lattice values per component). The kernel figures are binding calls (no
+``Coupler`` wrapper: its per-call overhead is measured and given separately), new and previous
+kernel called alternately so that a change of machine load hits both. One thread: thread CPU time
+(other processes on a shared machine inflate it less than wall time), best of ``--repeat`` calls
+in each of ``--runs`` passes over all particle sets (a disturbance that lasts through one set's
+measurement then spoils one pass only). Two threads: wall time, best of ``--repeat``, in
+``--sittings`` sittings ``--pause`` s apart, each started only when the 1-minute load average is
+below ``--max-load`` (waits up to ``--wait`` s, else the sitting is recorded as skipped). Grid:
+the default case's (72 x 72 x 104 = 539k cells, 0.25 mm, uniform).
+Layouts: ``stream`` (three jets converging to the focus as in the default nozzle, in insertion
+order: what the driver hands over) and ``random`` (uniform over the whole box: worst case for the
+caches).
 
     PYTHONPATH=src .venv/bin/python benchmarks/coupling/bench_exchange.py [--particles N ...]
-        [--reference-dir DIR] [--out FILE]
+        [--reference-dir DIR] [--runs 3] [--sittings 3] [--pause 20] [--out FILE]
 """
 
 from __future__ import annotations
@@ -33,6 +41,8 @@ import numpy as np
 
 from powderstream._core import _common
 from powderstream.coupling import Coupler, ExchangeResult
+
+RHO, MU = 1.66, 2.23e-5  # [kg/m^3], [Pa s] argon
 
 
 def numpy_exchange(faces, u, v, w, pos, vel, d, rho, mu):
@@ -61,17 +71,16 @@ def numpy_exchange(faces, u, v, w, pos, vel, d, rho, mu):
     return k[:, None] * rel
 
 
-CLOCK = time.thread_time
-
-
-def best(fn, repeat):
-    """Fastest of `repeat` calls (CLOCK: thread CPU time for one thread, wall for two)."""
-    t = []
+def best_pair(fns, repeat, clock):
+    """Fastest call of each function in `fns` (dict name -> callable) over `repeat` rounds, the
+    functions called in turn within a round (a load change then affects all of them)."""
+    t = {k: float("inf") for k in fns}
     for _ in range(repeat):
-        t0 = CLOCK()
-        fn()
-        t.append(CLOCK() - t0)
-    return min(t)
+        for k, fn in fns.items():
+            t0 = clock()
+            fn()
+            t[k] = min(t[k], clock() - t0)
+    return t
 
 
 def stream_positions(n, rng):
@@ -113,12 +122,79 @@ def cfd_step_time(steps):
     return float(np.median(t)), int(flow.grid.cells)
 
 
+class Kernel:
+    """The calls of one compiled module (current or previous) on one particle set: exchange with
+    or without the fluid velocity, deposit + clear, and the driver's per-step sequence."""
+
+    def __init__(self, mesh, fields, pos, vel, d, shape):
+        self.m, (self.u, self.v, self.w) = mesh, fields
+        self.pos, self.vel, self.d = pos, vel, d
+        n = len(pos)
+        self.f, self.re, self.uf = np.empty((n, 3)), np.empty(n), np.empty((n, 3))
+        self.grad = np.empty((n, 3, 3))
+        self.bf = np.zeros((*shape, 3))
+        self.half = np.full(n, 0.5)
+
+    def exchange(self, law="schiller_naumann", uf=True, grad=False):
+        self.m.exchange(self.u, self.v, self.w, self.pos, self.vel, self.d, RHO, MU, law, self.f,
+                        self.re, self.uf if uf else None, self.grad if grad else None)
+
+    def deposit_clear(self, mode="cell"):
+        self.m.deposit(self.pos, self.f, self.bf, RHO, mode, None)
+        self.m.clear(self.bf)
+
+    def step(self):
+        """What the driver does per CFD step: one exchange (Schiller-Naumann, fluid velocity out),
+        one clear, two deposits (trapezoid over the step: start and end positions, scale 1/2)."""
+        self.exchange()
+        self.m.clear(self.bf)
+        self.m.deposit(self.pos, self.f, self.bf, RHO, "cell", self.half)
+        self.m.deposit(self.pos, self.f, self.bf, RHO, "cell", self.half)
+
+
+def measure(kernels, n, repeat, clock, full):
+    """ns per particle of each kernel's calls; `full`: all variants, else the exchange and step."""
+    rec = {}
+    calls = {"exchange_schiller_naumann": lambda k: k.exchange(),
+             "per_step_total": lambda k: k.step(),
+             "deposit_cell_plus_clear": lambda k: k.deposit_clear()}
+    if full:
+        calls.update({"exchange_stokes": lambda k: k.exchange("stokes"),
+                      "exchange_no_fluid_velocity": lambda k: k.exchange(uf=False),
+                      "exchange_with_gradient": lambda k: k.exchange(grad=True),
+                      "deposit_trilinear_plus_clear": lambda k: k.deposit_clear("trilinear")})
+    for name, call in calls.items():
+        t = best_pair({kn: (lambda k=k: call(k)) for kn, k in kernels.items()}, repeat, clock)
+        for kn in kernels:
+            rec[f"{name}_ns" if kn == "new" else f"reference_kernel_{name}_ns"] = 1e9 * t[kn] / n
+    if "ref" in kernels:
+        for name in calls:
+            rec[f"speedup_vs_reference_{name}"] = rec[f"reference_kernel_{name}_ns"] / rec[f"{name}_ns"]
+    return rec
+
+
+def wait_for_load(max_load, wait):
+    """Wait until the 1-minute load average is below max_load; returns it (or None on timeout)."""
+    t0 = time.time()
+    while True:
+        la = os.getloadavg()[0]
+        if la < max_load:
+            return la
+        if time.time() - t0 > wait:
+            return None
+        time.sleep(5)
+
+
 def main():
-    global CLOCK
     ap = argparse.ArgumentParser()
     ap.add_argument("--particles", type=int, nargs="*", default=[1000, 10000, 100000])
     ap.add_argument("--repeat", type=int, default=30)
+    ap.add_argument("--runs", type=int, default=3, help="one-thread passes over all sets (best kept)")
     ap.add_argument("--cfd-steps", type=int, default=5)
+    ap.add_argument("--sittings", type=int, default=3, help="two-thread sittings")
+    ap.add_argument("--max-load", type=float, default=1.5, help="two-thread sittings start below this load")
+    ap.add_argument("--wait", type=float, default=180.0, help="[s] longest wait for the load to drop")
+    ap.add_argument("--pause", type=float, default=20.0, help="[s] pause between two-thread sittings")
     ap.add_argument("--reference-dir", default=None,
                     help="folder holding a _coupling_ref module (the previous kernel) to compare with")
     ap.add_argument("--out", default=str(Path(__file__).with_name("results_exchange.json")))
@@ -131,98 +207,104 @@ def main():
     faces = (-9e-3 + h * np.arange(73), -9e-3 + h * np.arange(73), -6e-3 + h * np.arange(105))
     rng = np.random.default_rng(0)
     nz, ny, nx = 104, 72, 72
-    u = rng.normal(size=(nz, ny, nx + 1))
-    v = rng.normal(size=(nz, ny + 1, nx))
-    w = 10 + rng.normal(size=(nz + 1, ny, nx))
-    results = {"command": "PYTHONPATH=src .venv/bin/python benchmarks/coupling/bench_exchange.py"
-                          + (" --reference-dir DIR" if ref else ""),
-               "machine": platform.processor() or platform.machine(), "grid_cells": nx * ny * nz,
-               "load_average_start": os.getloadavg(), "clock": "thread CPU time (1 thread), wall (2 threads)",
-               "cases": []}
+    fields = (rng.normal(size=(nz, ny, nx + 1)), rng.normal(size=(nz, ny + 1, nx)),
+              10 + rng.normal(size=(nz + 1, ny, nx)))
+    results = {"command": "PYTHONPATH=src .venv/bin/python " + " ".join(sys.argv),
+               "machine": platform.processor() or platform.machine(), "cpus": os.cpu_count(),
+               "grid_cells": nx * ny * nz, "load_average_start": os.getloadavg(),
+               "clock": "thread CPU time (1 thread), wall (2 threads); binding calls, ns per particle",
+               "cases": [], "two_thread_sittings": []}
     _common.set_threads(1)
-    cps = {law: Coupler(*faces, density=1.66, viscosity=2.23e-5, drag=law) for law in ("stokes", "schiller_naumann")}
-    cpt = Coupler(*faces, density=1.66, viscosity=2.23e-5, deposit="trilinear")
-    cp = cps["schiller_naumann"]
-    # per-call cost of the Python wrapper + binding (1 particle)
-    p1 = np.array([[0.0, 0.0, 5e-3]])
-    b1 = ExchangeResult(np.empty((1, 3)), np.empty(1), np.empty((1, 3)), None)
-    call_us = 1e6 * best(lambda: cp.exchange_into(u, v, w, p1, p1, np.full(1, 6e-5), b1), 200)
-    results["python_call_overhead_us"] = call_us
-    print(f"python call overhead {call_us:.2f} us", flush=True)
+    cp = Coupler(*faces, density=RHO, viscosity=MU, drag="schiller_naumann")
+    meshes = {"new": cp._mesh}
     if ref is not None:
-        rm = ref.MeshRef(*faces, (1,) * 6, None)
-    for threads in (1, 2):
-        _common.set_threads(threads)
-        CLOCK = time.thread_time if threads == 1 else time.perf_counter
-        for layout, gen in (("stream", stream_positions), ("random", random_positions)):
-            for n in args.particles:
-                if threads == 2 and (layout == "random" or n < 100000):
-                    continue  # below kParallelMin the kernels run one thread anyway
-                pos = gen(n, rng)
-                vel = rng.normal(size=(n, 3)) + [0, 0, 5]
-                d = rng.uniform(45e-6, 106e-6, n)
-                buf = ExchangeResult(np.empty((n, 3)), np.empty(n), np.empty((n, 3)), None)
-                rec = {"threads": threads, "layout": layout, "particles": n}
+        meshes["ref"] = ref.MeshRef(*faces, (1,) * 6, None)
+    # per-call cost of the Python wrapper (Coupler.exchange_into / deposit) over the binding call
+    p1 = np.array([[0.0, 0.0, 5e-3]])
+    d1 = np.full(1, 6e-5)
+    b1 = ExchangeResult(np.empty((1, 3)), np.empty(1), np.empty((1, 3)), None)
+    k1 = Kernel(cp._mesh, fields, p1, p1, d1, (nz, ny, nx))
+    t = best_pair({"wrapper": lambda: cp.exchange_into(*fields, p1, p1, d1, b1),
+                   "binding": lambda: k1.exchange()}, 300, time.thread_time)
+    results["python_wrapper_overhead_exchange_us"] = 1e6 * (t["wrapper"] - t["binding"])
+    results["binding_call_1_particle_us"] = 1e6 * t["binding"]
+    print(json.dumps({k: results[k] for k in ("python_wrapper_overhead_exchange_us",
+                                              "binding_call_1_particle_us")}), flush=True)
+    sets = {}
+    for layout, gen in (("stream", stream_positions), ("random", random_positions)):
+        for n in args.particles:
+            pos = gen(n, rng)
+            vel = rng.normal(size=(n, 3)) + [0, 0, 5]
+            d = rng.uniform(45e-6, 106e-6, n)
+            sets[layout, n] = {kn: Kernel(m, fields, pos, vel, d, (nz, ny, nx)) for kn, m in meshes.items()}
+    # one thread: --runs passes over all sets, each figure the best over the passes (a disturbance
+    # by another process that lasts through one set's measurement then spoils one pass only)
+    passes = []
+    for _ in range(args.runs):
+        passes.append({key: measure(ks, key[1], max(3, args.repeat if key[1] <= 10000 else args.repeat // 3),
+                                    time.thread_time, full=True) for key, ks in sets.items()})
+    for (layout, n), ks in sets.items():
+        best = {k: min(p[layout, n][k] for p in passes) for k in passes[0][layout, n] if k.endswith("_ns")}
+        for k in list(best):
+            if k.startswith("reference_kernel_"):
+                name = k[len("reference_kernel_"):-3]
+                best[f"speedup_vs_reference_{name}"] = best[k] / best[f"{name}_ns"]
+        rec = {"threads": 1, "layout": layout, "particles": n, "passes": args.runs, **best}
+        if "ref" in ks:  # same bits as the previous kernel: exchange (both laws), deposits
+            same = True
+            for law in ("stokes", "schiller_naumann"):
+                for k in ks.values():
+                    k.exchange(law)
+                same &= (np.array_equal(ks["new"].f, ks["ref"].f) and np.array_equal(ks["new"].re, ks["ref"].re)
+                         and np.array_equal(ks["new"].uf, ks["ref"].uf))
+            for mode in ("cell", "trilinear"):
+                got = []
+                for k in ks.values():
+                    k.m.clear(k.bf)
+                    stats = k.m.deposit(k.pos, k.f, k.bf, RHO, mode, k.half)
+                    got.append((k.bf.copy(), np.asarray(stats[2])))
+                    k.m.clear(k.bf)
+                same &= np.array_equal(got[0][0], got[1][0]) and np.array_equal(got[0][1], got[1][1])
+            rec["bit_identical_to_reference"] = bool(same)
+        if n <= 10000 or layout == "stream":
+            k = ks["new"]
+            t = best_pair({"np": lambda k=k: numpy_exchange(faces, *fields, k.pos, k.vel, k.d, RHO, MU)},
+                          3, time.thread_time)["np"]
+            rec["numpy_baseline_ns"] = 1e9 * t / n
+            rec["speedup_vs_numpy"] = rec["numpy_baseline_ns"] / rec["exchange_schiller_naumann_ns"]
+        results["cases"].append(rec)
+        print(json.dumps(rec), flush=True)
+    # two threads, wall: the exchange's team of two works from 8192 particles (kParallelMin)
+    _common.set_threads(2)
+    for s in range(args.sittings):
+        if s:
+            time.sleep(args.pause)  # sittings at different moments of the machine's load
+        la = wait_for_load(args.max_load, args.wait)
+        sit = {"sitting": s + 1, "load_average_1min_at_start": la if la is not None else os.getloadavg()[0],
+               "started": time.strftime("%H:%M:%S", time.gmtime()), "cases": []}
+        if la is None:
+            sit["skipped"] = f"1-minute load stayed >= {args.max_load} for {args.wait:.0f} s"
+        else:
+            for (layout, n), ks in sets.items():
+                if n < 10000:
+                    continue  # below kParallelMin the exchange runs on one thread anyway
                 rep = max(3, args.repeat if n <= 10000 else args.repeat // 3)
-                for law, c in cps.items():
-                    rec[f"exchange_{law}_ns"] = 1e9 * best(
-                        lambda: c.exchange_into(u, v, w, pos, vel, d, buf), rep) / n
-                rec["exchange_no_fluid_velocity_ns"] = 1e9 * best(
-                    lambda: cp.exchange_into(u, v, w, pos, vel, d,
-                                             ExchangeResult(buf.force, buf.re, None, None)), rep) / n
-                gbuf = ExchangeResult(buf.force, buf.re, buf.fluid_velocity, np.empty((n, 3, 3)))
-                rec["exchange_with_gradient_ns"] = 1e9 * best(
-                    lambda: cp.exchange_into(u, v, w, pos, vel, d, gbuf), rep) / n
-                force = buf.force.copy()
-                for name, c in (("cell", cp), ("trilinear", cpt)):
-                    bf = np.zeros((nz, ny, nx, 3))
-
-                    def dep_clear(c=c, bf=bf):
-                        c.deposit(pos, force, bf)
-                        c.clear(bf)
-                    rec[f"deposit_{name}_plus_clear_ns"] = 1e9 * best(dep_clear, rep) / n
-                # the exchange of one CFD step as the driver does it: interpolation + drag, two
-                # deposits (trapezoid: start and end positions), one clear
-                bf = np.zeros((nz, ny, nx, 3))
-                half = np.full(n, 0.5)
-
-                def step_cost():
-                    cp.exchange_into(u, v, w, pos, vel, d, buf)
-                    cp.clear(bf)
-                    cp.deposit(pos, buf.force, bf, scale=half)
-                    cp.deposit(pos, buf.force, bf, scale=half)
-                rec["per_step_total_ns"] = 1e9 * best(step_cost, rep) / n
-                if ref is not None and threads == 1:
-                    f2, r2, u2 = np.empty((n, 3)), np.empty(n), np.empty((n, 3))
-                    rec["reference_kernel_exchange_sn_ns"] = 1e9 * best(
-                        lambda: rm.exchange(u, v, w, pos, vel, d, 1.66, 2.23e-5, "schiller_naumann", f2, r2, u2, None),
-                        rep) / n
-                    rbf = np.zeros((nz, ny, nx, 3))
-
-                    def ref_dep():
-                        rm.deposit(pos, force, rbf, 1.66, "cell", None)
-                        rm.clear(rbf)
-                    rec["reference_kernel_deposit_cell_plus_clear_ns"] = 1e9 * best(ref_dep, rep) / n
-                    rec["speedup_vs_reference_exchange"] = (rec["reference_kernel_exchange_sn_ns"]
-                                                            / rec["exchange_schiller_naumann_ns"])
-                    rec["speedup_vs_reference_deposit"] = (rec["reference_kernel_deposit_cell_plus_clear_ns"]
-                                                           / rec["deposit_cell_plus_clear_ns"])
-                if threads == 1 and n <= 10000 or (threads == 1 and layout == "stream"):
-                    rec["numpy_baseline_ns"] = 1e9 * best(
-                        lambda: numpy_exchange(faces, u, v, w, pos, vel, d, 1.66, 2.23e-5), 3) / n
-                    rec["speedup_vs_numpy"] = rec["numpy_baseline_ns"] / rec["exchange_schiller_naumann_ns"]
-                results["cases"].append(rec)
-                print(json.dumps(rec), flush=True)
+                sit["cases"].append({"threads": 2, "layout": layout, "particles": n,
+                                     **measure(ks, n, rep, time.perf_counter, full=False)})
+        sit["load_average_at_end"] = os.getloadavg()
+        results["two_thread_sittings"].append(sit)
+        print(json.dumps(sit), flush=True)
     _common.set_threads(1)
     t_cfd, cells = cfd_step_time(args.cfd_steps)
     results["cfd_step_s"] = t_cfd
     results["cfd_grid_cells"] = cells
     for rec in results["cases"]:
-        if rec["threads"] == 1 and rec["particles"] == 10000 and rec["layout"] == "stream":
+        if rec["particles"] == 10000 and rec["layout"] == "stream":
             c = rec["per_step_total_ns"] * 1e-9 * rec["particles"]
             results["fraction_of_coupled_step_1e4"] = c / (c + t_cfd)
     results["load_average_end"] = os.getloadavg()
-    print(json.dumps({k: v for k, v in results.items() if k != "cases"}), flush=True)
+    print(json.dumps({k: v for k, v in results.items() if k not in ("cases", "two_thread_sittings")}),
+          flush=True)
     Path(args.out).write_text(json.dumps(results, indent=2) + "\n")
 
 

@@ -1,11 +1,13 @@
 // SPDX-License-Identifier: GPL-3.0-or-later
-// Breakdown of the exchange kernel (cpp/coupling/exchange.hpp) into its passes, in C++ (no Python
-// in the loop): per-axis stencils, interpolation of the three staggered components, the drag law,
-// and the whole exchange and deposit, in ns per particle, thread CPU time, best of 5 sittings.
+// Breakdown of the exchange kernel (cpp/coupling/exchange.hpp) in C++ (no Python in the loop), in
+// ns per particle, thread CPU time, best of 5 sittings: the exchange on the uniform grid (fused
+// path) with each drag law, the same exchange through the per-axis block passes (the path graded
+// axes take), the Schiller-Naumann factor alone, the "cell" and "trilinear" deposits with their
+// clear, and the driver's per-step sequence (one exchange, one clear, two deposits with scale 1/2).
 // Default grid (72 x 72 x 104, 0.25 mm uniform), stream-like layout (three jets, insertion order)
-// or random over the box. Build and run from the repository root (same flags as the module):
+// or random over the box. Build and run from the repository root (the module's flags):
 //
-//   g++ -std=c++20 -O3 -march=native -fno-math-errno -fopenmp -Icpp
+//   g++ -std=c++20 -O3 -march=native -fno-math-errno -mprefer-vector-width=512 -fopenmp -Icpp
 //       benchmarks/coupling/exchange_phases.cpp -o /tmp/exchange_phases   (one line)
 //   OMP_NUM_THREADS=1 /tmp/exchange_phases [N=10000] [layout: stream|random]
 #include <time.h>
@@ -84,32 +86,30 @@ int main(int argc, char** argv) {
   View3 V3{v.data(), (ny + 1) * nx, nx, 1, nz, ny + 1, nx};
   View3 W3{w.data(), ny * nx, nx, 1, nz + 1, ny, nx};
   const int reps = static_cast<int>(std::max<std::size_t>(1, 2000000 / n));
-  static AxisBlock S[3];
-  const double t_axes = best_ns([&] {
-    for (std::size_t q0 = 0; q0 < n; q0 += kBlock)
-      for (int a = 0; a < 3; ++a)
-        axis_block<false>(mesh.ax[a], pos.data() + 3 * q0 + a, std::min(kBlock, n - q0), S[a]);
-  }, reps, n);
-  const double t_interp = best_ns([&] {
-    for (std::size_t q0 = 0; q0 < n; q0 += kBlock) {
-      const std::size_t nb = std::min(kBlock, n - q0);
-      for (int a = 0; a < 3; ++a) axis_block<false>(mesh.ax[a], pos.data() + 3 * q0 + a, nb, S[a]);
-      interp_block<0, false>(U3, S, nb, val.data() + q0, nullptr);
-      interp_block<1, false>(V3, S, nb, val.data() + q0, nullptr);
-      interp_block<2, false>(W3, S, nb, val.data() + q0, nullptr);
-    }
-  }, reps, n) - t_axes;
-  const double t_sn = best_ns([&] {
-    for (std::size_t q = 0; q < n; ++q) val[q] = schiller_naumann_factor(re[q]);
-  }, reps, n);
   const ExchangeOut out{F.data(), re.data(), uf.data(), nullptr};
-  double t_ex[2];
-  for (int law = 0; law < 2; ++law)
+  double t_ex[2], t_blk[2];
+  for (int law = 0; law < 2; ++law) {
     t_ex[law] = best_ns([&] {
       exchange(mesh, U3, V3, W3, n, pos.data(), vel.data(), d.data(), 1.66, 2.23e-5, DragLaw(law), out);
     }, reps, n);
+    // the block passes (graded-axis path, and the uniform path before the fused loop)
+    t_blk[law] = best_ns([&] {
+      for (std::size_t q0 = 0; q0 < n; q0 += kBlock) {
+        const std::size_t q1 = std::min(n, q0 + kBlock);
+        if (law == 0)
+          exchange_block<DragLaw::stokes, false>(mesh, U3, V3, W3, q0, q1, pos.data(), vel.data(), d.data(),
+                                                 1.66, 2.23e-5, out);
+        else
+          exchange_block<DragLaw::schiller_naumann, false>(mesh, U3, V3, W3, q0, q1, pos.data(), vel.data(),
+                                                           d.data(), 1.66, 2.23e-5, out);
+      }
+    }, reps, n);
+  }
+  const double t_sn = best_ns([&] {
+    for (std::size_t q = 0; q < n; ++q) val[q] = schiller_naumann_factor(re[q]);
+  }, reps, n);
   DepositScratch scr;
-  std::vector<double> bf(3 * static_cast<std::size_t>(nx) * ny * nz);
+  std::vector<double> bf(3 * static_cast<std::size_t>(nx) * ny * nz), half(n, 0.5);
   const double t_dep = best_ns([&] {
     deposit(mesh, n, pos.data(), F.data(), nullptr, 1.66, false, bf.data(), scr);
     clear_touched(bf.data(), scr);
@@ -118,9 +118,19 @@ int main(int argc, char** argv) {
     deposit(mesh, n, pos.data(), F.data(), nullptr, 1.66, true, bf.data(), scr);
     clear_touched(bf.data(), scr);
   }, reps, n);
-  std::printf("{\"particles\": %zu, \"layout\": \"%s\", \"axis_stencils_3_axes_ns\": %.2f, "
-              "\"interpolation_3_components_ns\": %.2f, \"schiller_naumann_factor_ns\": %.2f, "
-              "\"exchange_stokes_ns\": %.2f, \"exchange_schiller_naumann_ns\": %.2f, "
-              "\"deposit_cell_plus_clear_ns\": %.2f, \"deposit_trilinear_plus_clear_ns\": %.2f}\n",
-              n, random ? "random" : "stream", t_axes, t_interp, t_sn, t_ex[0], t_ex[1], t_dep, t_tri);
+  const double t_step = best_ns([&] {
+    exchange(mesh, U3, V3, W3, n, pos.data(), vel.data(), d.data(), 1.66, 2.23e-5,
+             DragLaw::schiller_naumann, out);
+    clear_touched(bf.data(), scr);
+    deposit(mesh, n, pos.data(), F.data(), half.data(), 1.66, false, bf.data(), scr);
+    deposit(mesh, n, pos.data(), F.data(), half.data(), 1.66, false, bf.data(), scr);
+  }, reps, n);
+  clear_touched(bf.data(), scr);
+  std::printf("{\"particles\": %zu, \"layout\": \"%s\", \"exchange_stokes_ns\": %.2f, "
+              "\"exchange_schiller_naumann_ns\": %.2f, \"block_passes_stokes_ns\": %.2f, "
+              "\"block_passes_schiller_naumann_ns\": %.2f, \"schiller_naumann_factor_ns\": %.2f, "
+              "\"deposit_cell_plus_clear_ns\": %.2f, \"deposit_trilinear_plus_clear_ns\": %.2f, "
+              "\"driver_step_ns\": %.2f}\n",
+              n, random ? "random" : "stream", t_ex[0], t_ex[1], t_blk[0], t_blk[1], t_sn, t_dep, t_tri,
+              t_step);
 }

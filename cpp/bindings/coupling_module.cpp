@@ -13,6 +13,7 @@
 #include <optional>
 #include <string>
 #include <tuple>
+#include <vector>
 
 #include "coupling/exchange.hpp"
 
@@ -47,6 +48,25 @@ cp::View3 view(const Field3& f, int nk, int nj, int ni, const char* name) {
   v.ni = ni;
   return v;
 }
+
+// [first, last) byte range of an array given its data pointer, shape and strides (in elements).
+struct Span {
+  const char* lo;
+  const char* hi;
+};
+template <class A>
+Span span_of(const A& a) {
+  const char* base = reinterpret_cast<const char*>(a.data());
+  std::ptrdiff_t lo = 0, hi = 0;
+  for (std::size_t d = 0; d < a.ndim(); ++d) {
+    if (a.shape(d) == 0) return Span{base, base};
+    const std::ptrdiff_t ext = static_cast<std::ptrdiff_t>(a.shape(d) - 1) * a.stride(d);
+    (ext < 0 ? lo : hi) += ext;
+  }
+  const std::ptrdiff_t item = static_cast<std::ptrdiff_t>(sizeof(double));
+  return Span{base + lo * item, base + (hi + 1) * item};
+}
+bool overlap(const Span& a, const Span& b) { return a.lo < b.hi && b.lo < a.hi; }
 
 struct PyMesh {
   cp::Mesh mesh;
@@ -142,6 +162,21 @@ NB_MODULE(_coupling, m) {
                  (uf && uf->shape(0) != n) || (grad && grad->shape(0) != n))
                throw nb::value_error("all per-particle arrays must have the same length");
              if (!(rho_f > 0.0) || !(mu > 0.0)) throw nb::value_error("rho_f and mu must be > 0");
+             {  // the kernel reads its inputs and writes its outputs through restrict pointers
+               std::vector<Span> outs{span_of(force), span_of(re)};
+               if (uf) outs.push_back(span_of(*uf));
+               if (grad) outs.push_back(span_of(*grad));
+               const Span ins[6] = {span_of(u), span_of(v), span_of(w), span_of(pos), span_of(vel),
+                                    span_of(diam)};
+               for (std::size_t a = 0; a < outs.size(); ++a) {
+                 for (const Span& b : ins)
+                   if (overlap(outs[a], b))
+                     throw nb::value_error("exchange: an output array overlaps an input array");
+                 for (std::size_t b = a + 1; b < outs.size(); ++b)
+                   if (overlap(outs[a], outs[b]))
+                     throw nb::value_error("exchange: two output arrays overlap");
+               }
+             }
              cp::DragLaw dl;
              try {
                dl = cp::drag_law_from_name(law);

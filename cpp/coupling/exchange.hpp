@@ -39,13 +39,14 @@
 // flight-interval boundary) is clamped: it samples and feeds the boundary cell.
 //
 // Cost (benchmarks/coupling/bench_exchange.py, results_exchange.md): the exchange runs in blocks
-// of kBlock particles, in passes of short loops with independent iterations (structure of arrays),
-// which the compiler vectorises and the out-of-order core overlaps: per axis the cell and the 1-D
-// stencils (uniform axes by arithmetic on (x - x0)/h, graded ones by the lookup table and one face
-// comparison; ghost rules as selects), then per velocity component the 8 corner loads and the
-// weighted sum, then Re_p, the drag law and the force in one loop without calls (the
-// Schiller-Naumann power by `pow_positive` below: glibc's scalar pow() alone cost ~50 ns per
-// particle). The velocity gradient is a separate instantiation (no drag law uses it). No
+// of kBlock particles, in short loops with independent iterations, which the compiler vectorises
+// and the out-of-order core overlaps. On a uniform grid (the default) one loop per block does the
+// stencils, the corner loads and the interpolants in registers (exchange_uniform_range); on graded
+// axes it goes in passes over structure-of-arrays scratch: per axis the cell and the 1-D stencils
+// (lookup table and one face comparison; ghost rules as selects), then per velocity component the
+// 8 corner loads and the weighted sum. Then Re_p, the drag law and the force in one loop without
+// calls (the Schiller-Naumann power by `pow_positive` below: glibc's scalar pow() alone cost ~50
+// ns per particle). The velocity gradient is a separate instantiation (no drag law uses it). No
 // allocation per exchange; the deposit keeps its scratch between calls and prefetches the cells
 // it will add into. Every particle's arithmetic is the same whatever its block, lane or thread,
 // so the results are bit-identical for any thread count.
@@ -707,16 +708,277 @@ inline std::size_t exchange_block(const Mesh& mesh, const View3& u, const View3&
   return bad;
 }
 
+// ---------------------------------------------------------------------------------------------
+// Fused exchange on a grid whose three axes are uniform (AxisLocator::uniform; the default and
+// the reference cases), without the gradient. Per block of kBlock particles two loops instead of
+// seven: (1) per particle the stencils of the three axes in registers (face and centre lattice
+// of an axis both from one s = (x - x0)/h: they differ by half a cell), the 24 corner loads
+// (vector gathers) and the three interpolants; (2) Re_p, the drag law and the force. A block
+// whose particles all lie at least one cell inside the box (checked first, one short vectorised
+// loop) takes loop (1) with the boundary rules dropped (interior_stencil below); any other block
+// takes it with every rule (uniform_stencil). The arithmetic is that of axis_block_uniform,
+// interp_block and exchange_block, expression for expression and in the same order, so the
+// results are the same bits as the block path (tests/coupling/test_fast_paths.py compares them
+// bit for bit). What goes: the ten stencil arrays per axis that the block path stores and
+// reloads, and (interior) the clamps, ghost selects and 64-bit index multiplies. Splitting the
+// drag off into loop (2) keeps loop (1) within the 32 vector registers (one loop for everything
+// spilled and was slower). Graded axes and the velocity gradient keep the block path.
+
+// The constants of one uniform axis, copied out of the AxisLocator so the loop reads locals.
+struct UniformAxis {
+  double x0 = 0.0, ih = 0.0, sn = 0.0;  // [m], [1/m], [-] origin, 1/h, number of cells
+  std::int64_t nm1 = 0, n = 0, lo_idx = 0, hi_idx = 0;  // 64-bit: one vector width in the loop
+  double lo_g = 1.0, hi_g = 1.0;
+  explicit UniformAxis(const AxisLocator& A)
+      : x0(A.x0), ih(A.inv_h), sn(static_cast<double>(A.n)), nm1(A.n - 1), n(A.n),
+        lo_idx(A.lo_idx), hi_idx(A.hi_idx), lo_g(A.lo_g), hi_g(A.hi_g) {}
+};
+
+// Value stencils of one point on a uniform axis: face lattice (nodes f, f + 1, weights fw0, fw1)
+// and centre lattice (nodes c0, c1 resolved to interior indices, ghost factor folded into cw0,
+// cw1). The arithmetic of axis_block_uniform, statement for statement (see there for why each
+// clamp is where it is).
+struct UniformStencil {
+  std::int64_t f, c0, c1;
+  double fw0, fw1, cw0, cw1;
+};
+
+inline UniformStencil uniform_stencil(const UniformAxis A, double x) {
+  UniformStencil S;
+  double s = (x - A.x0) * A.ih;
+  s = s > -1.0 ? s : -1.0;
+  s = s < A.sn + 1.0 ? s : A.sn + 1.0;
+  std::int64_t c = static_cast<std::int64_t>(s + 1.0) - 1;
+  c = c < 0 ? 0 : c;
+  c = c > A.nm1 ? A.nm1 : c;
+  double t = s - static_cast<double>(c);
+  t = t < 0.0 ? 0.0 : t;
+  t = t > 1.0 ? 1.0 : t;
+  S.f = c;
+  S.fw0 = 1.0 - t;
+  S.fw1 = t;
+  const double sc = s - 0.5;  // centre-lattice coordinate: node i at s = i + 1/2
+  std::int64_t i0 = static_cast<std::int64_t>(sc + 1.0) - 1;
+  i0 = i0 < -1 ? -1 : i0;
+  i0 = i0 > A.nm1 ? A.nm1 : i0;
+  double tc = sc - static_cast<double>(i0);
+  tc = tc < 0.0 ? 0.0 : tc;
+  tc = tc > 1.0 ? 1.0 : tc;
+  const std::int64_t i1 = i0 + 1;
+  const bool below = i0 < 0, above = i1 >= A.n;
+  const double g0 = below ? A.lo_g : 1.0, g1 = above ? A.hi_g : 1.0;
+  S.c0 = below ? A.lo_idx : i0;
+  S.c1 = above ? A.hi_idx : i1;
+  S.cw0 = g0 * (1.0 - tc);
+  S.cw1 = g1 * tc;
+  return S;
+}
+
+// Trilinear value from the 8 corners (rows (qz, qy), two nodes along x each): interp_block's
+// sums in interp_block's order.
+using I64 = std::int64_t;
+inline double trilinear_value(const double* __restrict data, I64 sk, I64 sj, I64 si, I64 ix0,
+                              I64 ix1, double wx0, double wx1, I64 iy0, I64 iy1, double wy0,
+                              double wy1, I64 iz0, I64 iz1, double wz0, double wz1) {
+  const I64 o0 = ix0 * si, o1 = ix1 * si;
+  const I64 r00 = iz0 * sk + iy0 * sj, r01 = iz0 * sk + iy1 * sj;
+  const I64 r10 = iz1 * sk + iy0 * sj, r11 = iz1 * sk + iy1 * sj;
+  const double a000 = data[r00 + o0], a001 = data[r00 + o1], a010 = data[r01 + o0],
+               a011 = data[r01 + o1];
+  const double a100 = data[r10 + o0], a101 = data[r10 + o1], a110 = data[r11 + o0],
+               a111 = data[r11 + o1];
+  const double l00 = wx0 * a000 + wx1 * a001, l01 = wx0 * a010 + wx1 * a011;
+  const double l10 = wx0 * a100 + wx1 * a101, l11 = wx0 * a110 + wx1 * a111;
+  double v = wy0 * wz0 * l00;
+  v += wy1 * wz0 * l01;
+  v += wy0 * wz1 * l10;
+  v += wy1 * wz1 * l11;
+  return v;
+}
+
+// The same stencils for a point at least one cell inside the box on this axis, 1 <= s <= n - 1:
+// then the clamps of s, of the cells and of the centre node are provably no-ops (s + 1 in [2, n]
+// and sc + 1 in [1.5, n - 0.5] truncate into [1, n] and [1, n - 1] even where the addition rounds
+// up), the centre nodes are interior (no ghost: factors 1, c1 = c0 + 1) and only the weight clamps
+// remain (a rounded-up s + 1 makes t = s - c a hair negative). Same values, same bits, a third of
+// the operations. The node indices come back as doubles (exact integers) for the offsets below.
+struct InteriorStencil {
+  double f, c0;  // [-] face and centre lower node, exact integers
+  double fw0, fw1, cw0, cw1;
+};
+
+inline InteriorStencil interior_stencil(double x0, double ih, double x) {
+  InteriorStencil S;
+  // "+ 0.0" (exact for s >= 1, and kept by the compiler, which honours signed zeros) stops the
+  // product from being fused into the subtractions below: an FMA there would round differently
+  // from the general path, where the clamps of s stand in between
+  const double s = (x - x0) * ih + 0.0;
+  const double c = static_cast<double>(static_cast<std::int64_t>(s + 1.0) - 1);
+  double t = s - c;
+  t = t < 0.0 ? 0.0 : t;
+  t = t > 1.0 ? 1.0 : t;
+  S.f = c;
+  S.fw0 = 1.0 - t;
+  S.fw1 = t;
+  const double sc = s - 0.5;
+  const double i0 = static_cast<double>(static_cast<std::int64_t>(sc + 1.0) - 1);
+  double tc = sc - i0;
+  tc = tc < 0.0 ? 0.0 : tc;
+  tc = tc > 1.0 ? 1.0 : tc;
+  S.c0 = i0;
+  S.cw0 = 1.0 - tc;  // = g0 (1 - tc) with g0 = 1: the same bits
+  S.cw1 = tc;
+  return S;
+}
+
+// Trilinear value with the corner nodes (i0, i0 + 1) on every axis, i.e. the 8 corners at
+// fixed offsets {0, si} + {0, sj} + {0, sk} from the lower corner; that corner's offset
+// i si + j sj + k sk is formed in doubles (exact integers below 2^53; the vector unit has no
+// cheap 64-bit multiply), and each corner is a gather from its own shifted base pointer with the
+// one index vector. Sums as in trilinear_value.
+inline double trilinear_interior(const double* __restrict d000, const double* __restrict d001,
+                                 const double* __restrict d010, const double* __restrict d011,
+                                 const double* __restrict d100, const double* __restrict d101,
+                                 const double* __restrict d110, const double* __restrict d111,
+                                 double sk, double sj, double si, double ix, double wx0,
+                                 double wx1, double iy, double wy0, double wy1, double iz,
+                                 double wz0, double wz1) {
+  const std::int64_t o = static_cast<std::int64_t>(iz * sk + (iy * sj + ix * si));
+  const double a000 = d000[o], a001 = d001[o], a010 = d010[o], a011 = d011[o];
+  const double a100 = d100[o], a101 = d101[o], a110 = d110[o], a111 = d111[o];
+  const double l00 = wx0 * a000 + wx1 * a001, l01 = wx0 * a010 + wx1 * a011;
+  const double l10 = wx0 * a100 + wx1 * a101, l11 = wx0 * a110 + wx1 * a111;
+  double v = wy0 * wz0 * l00;
+  v += wy1 * wz0 * l01;
+  v += wy0 * wz1 * l10;
+  v += wy1 * wz1 * l11;
+  return v;
+}
+
+// The 8 shifted base pointers of one field for trilinear_interior.
+struct Corners {
+  const double* d[8];
+  double sk, sj, si;
+  explicit Corners(const double* data, std::int64_t k, std::int64_t j, std::int64_t i)
+      : sk(static_cast<double>(k)), sj(static_cast<double>(j)), si(static_cast<double>(i)) {
+    for (int q = 0; q < 8; ++q) d[q] = data + ((q & 4) ? k : 0) + ((q & 2) ? j : 0) + ((q & 1) ? i : 0);
+  }
+};
+
+// Particles [q0, q1) on a uniform grid, no gradient. `with_u`: write the fluid velocity. The
+// arrays come in as restrict parameters: the outputs never alias the fields or the inputs (the
+// binding allocates or checks them), and without that promise the compiler cannot vectorise the
+// corner gathers next to the force stores. Returns the number of non-finite forces.
+template <DragLaw law, bool with_u>
+inline std::size_t exchange_uniform_range(
+    const Mesh& mesh, const View3& u, const View3& v, const View3& w, const double* __restrict ud,
+    const double* __restrict vd, const double* __restrict wd, std::size_t q0, std::size_t q1,
+    const double* __restrict pos, const double* __restrict vel, const double* __restrict diam,
+    double rho_f, double mu, double* __restrict f, double* __restrict reo,
+    double* __restrict uo) {
+  const UniformAxis AX(mesh.ax[0]), AY(mesh.ax[1]), AZ(mesh.ax[2]);
+  const I64 usk = u.sk, usj = u.sj, usi = u.si, vsk = v.sk, vsj = v.sj, vsi = v.si,
+            wsk = w.sk, wsj = w.sj, wsi = w.si;
+  const Corners U(ud, usk, usj, usi), V(vd, vsk, vsj, vsi), W(wd, wsk, wsj, wsi);
+  const double kmu = 3.0 * std::numbers::pi * mu;
+  std::size_t bad = 0;
+  alignas(64) double ufb[3][kBlock];
+  for (std::size_t b0 = q0; b0 < q1; b0 += kBlock) {
+    const std::size_t nb = std::min(kBlock, q1 - b0);
+    const double* __restrict p = pos + 3 * b0;
+    // pass 1: stencils and the three interpolants, in registers; a block whose particles are all
+    // at least a cell inside the box on every axis (the rule for a stream) by the short stencils
+    std::int64_t outside = 0;  // 64-bit like the coordinates: one vector width in this loop
+    for (std::size_t b = 0; b < nb; ++b) {
+      const double sx = (p[3 * b] - AX.x0) * AX.ih, sy = (p[3 * b + 1] - AY.x0) * AY.ih,
+                   sz = (p[3 * b + 2] - AZ.x0) * AZ.ih;
+      const bool in = (sx >= 1.0) & (sx <= AX.sn - 1.0) & (sy >= 1.0) & (sy <= AY.sn - 1.0) &
+                      (sz >= 1.0) & (sz <= AZ.sn - 1.0);  // false for NaN
+      outside |= in ? 0 : 1;
+    }
+    if (outside == 0) {  // interior block: same bits by interior_stencil / trilinear_interior
+      for (std::size_t b = 0; b < nb; ++b) {
+        const InteriorStencil X = interior_stencil(AX.x0, AX.ih, p[3 * b]);
+        const InteriorStencil Y = interior_stencil(AY.x0, AY.ih, p[3 * b + 1]);
+        const InteriorStencil Z = interior_stencil(AZ.x0, AZ.ih, p[3 * b + 2]);
+        ufb[0][b] = trilinear_interior(U.d[0], U.d[1], U.d[2], U.d[3], U.d[4], U.d[5], U.d[6], U.d[7],
+                                       U.sk, U.sj, U.si, X.f, X.fw0, X.fw1, Y.c0, Y.cw0, Y.cw1,
+                                       Z.c0, Z.cw0, Z.cw1);
+        ufb[1][b] = trilinear_interior(V.d[0], V.d[1], V.d[2], V.d[3], V.d[4], V.d[5], V.d[6], V.d[7],
+                                       V.sk, V.sj, V.si, X.c0, X.cw0, X.cw1, Y.f, Y.fw0, Y.fw1,
+                                       Z.c0, Z.cw0, Z.cw1);
+        ufb[2][b] = trilinear_interior(W.d[0], W.d[1], W.d[2], W.d[3], W.d[4], W.d[5], W.d[6], W.d[7],
+                                       W.sk, W.sj, W.si, X.c0, X.cw0, X.cw1, Y.c0, Y.cw0, Y.cw1,
+                                       Z.f, Z.fw0, Z.fw1);
+      }
+    } else {
+      for (std::size_t b = 0; b < nb; ++b) {
+        const UniformStencil X = uniform_stencil(AX, p[3 * b]);
+        const UniformStencil Y = uniform_stencil(AY, p[3 * b + 1]);
+        const UniformStencil Z = uniform_stencil(AZ, p[3 * b + 2]);
+        // u on the x-faces (centres across), v on the y-faces, w on the z-faces
+        ufb[0][b] = trilinear_value(ud, usk, usj, usi, X.f, X.f + 1, X.fw0, X.fw1, Y.c0, Y.c1,
+                                    Y.cw0, Y.cw1, Z.c0, Z.c1, Z.cw0, Z.cw1);
+        ufb[1][b] = trilinear_value(vd, vsk, vsj, vsi, X.c0, X.c1, X.cw0, X.cw1, Y.f, Y.f + 1,
+                                    Y.fw0, Y.fw1, Z.c0, Z.c1, Z.cw0, Z.cw1);
+        ufb[2][b] = trilinear_value(wd, wsk, wsj, wsi, X.c0, X.c1, X.cw0, X.cw1, Y.c0, Y.c1,
+                                    Y.cw0, Y.cw1, Z.f, Z.f + 1, Z.fw0, Z.fw1);
+      }
+    }
+    // pass 2: Re_p, the drag law and the force (exchange_block's loop)
+    const double* __restrict vp = vel + 3 * b0;
+    const double* __restrict d = diam + b0;
+    double* __restrict fo = f + 3 * b0;
+    double* __restrict ro = reo + b0;
+    for (std::size_t b = 0; b < nb; ++b) {
+      const double rx = ufb[0][b] - vp[3 * b], ry = ufb[1][b] - vp[3 * b + 1],
+                   rz = ufb[2][b] - vp[3 * b + 2];
+      // Re_p = rho_f |u_f - u_p| d / mu (DESIGN section 5), computed once, used by the law.
+      const double re = rho_f * std::sqrt(rx * rx + ry * ry + rz * rz) * d[b] / mu;
+      // F = 3 pi mu d (u_f - u_p) f(Re_p) (paper eq. 3 times the law's correction).
+      const double k = kmu * d[b] * drag_factor_t<law>(re);
+      const double fx = k * rx, fy = k * ry, fz = k * rz;
+      fo[3 * b] = fx;
+      fo[3 * b + 1] = fy;
+      fo[3 * b + 2] = fz;
+      ro[b] = re;
+      constexpr double big = 1.7976931348623157e308;  // |x| <= DBL_MAX is false for NaN and inf
+      bad += static_cast<std::size_t>(!(std::fabs(fx) <= big) | !(std::fabs(fy) <= big) |
+                                      !(std::fabs(fz) <= big));
+    }
+    if constexpr (with_u) {
+      double* __restrict o = uo + 3 * b0;
+      for (std::size_t b = 0; b < nb; ++b) {
+        o[3 * b] = ufb[0][b];
+        o[3 * b + 1] = ufb[1][b];
+        o[3 * b + 2] = ufb[2][b];
+      }
+    }
+  }
+  return bad;
+}
+
 template <DragLaw law, bool grad>
 inline std::size_t exchange_t(const Mesh& mesh, const View3& u, const View3& v, const View3& w,
                               std::size_t n, const double* pos, const double* vel,
                               const double* diam, double rho_f, double mu, const ExchangeOut& out) {
   const std::ptrdiff_t nblocks = static_cast<std::ptrdiff_t>((n + kBlock - 1) / kBlock);
+  const bool uniform = mesh.ax[0].uniform && mesh.ax[1].uniform && mesh.ax[2].uniform;
   std::size_t bad = 0;
 #pragma omp parallel for schedule(static) reduction(+ : bad) if (n >= kParallelMin)
   for (std::ptrdiff_t ib = 0; ib < nblocks; ++ib) {
     const std::size_t q0 = static_cast<std::size_t>(ib) * kBlock;
     const std::size_t q1 = std::min(n, q0 + kBlock);
+    if constexpr (!grad) {
+      if (uniform) {
+        bad += out.fluid_u
+                   ? exchange_uniform_range<law, true>(mesh, u, v, w, u.data, v.data, w.data, q0, q1, pos,
+                                                       vel, diam, rho_f, mu, out.force, out.re, out.fluid_u)
+                   : exchange_uniform_range<law, false>(mesh, u, v, w, u.data, v.data, w.data, q0, q1, pos,
+                                                        vel, diam, rho_f, mu, out.force, out.re, nullptr);
+        continue;
+      }
+    }
     bad += exchange_block<law, grad>(mesh, u, v, w, q0, q1, pos, vel, diam, rho_f, mu, out);
   }
   return bad;
@@ -807,46 +1069,63 @@ inline int deposit_one(const Mesh& mesh, const double* p, const double* F, doubl
 }
 
 // Host cells of nb particles for the "cell" deposit (every axis exact1): linear cell index h,
-// coefficient c = -s 1 / (V_c rho_f) and volume V_c as deposit_one's inline case computes them
-// (the caller checks the solid mask: a byte gather would stop the vectoriser). One loop without
-// calls: vectorised.
+// coefficient c = -s 1 / (V_c rho_f) and the force on the gas (c F) V_c rho_f [N], as
+// deposit_one's inline case computes them (the caller checks the solid mask: a byte gather would
+// stop the vectoriser). One loop without calls: vectorised.
+// AxisLocator::cell_fast on plain values (no object, no closure: the loop below then reads locals
+// only, which the vectoriser needs to see that the stores cannot change them).
+inline int cell_of(double x, double x0, double inv_bin, double smax, int nm1, const int* table,
+                   const double* xf) {
+  double s = (x - x0) * inv_bin;
+  s = s > 0.0 ? s : 0.0;
+  s = s < smax ? s : smax;
+  int c = table[static_cast<int>(s)];
+  c += static_cast<int>(x >= xf[c + 1]) & static_cast<int>(c < nm1);
+  return c;
+}
+
 template <bool scaled>
-inline void cell_block_t(const Mesh& mesh, const double* pos, const double* scale, std::size_t nb,
-                         double inv_rho, std::uint32_t* hb, double* cb, double* vb) {
+inline void cell_block_t(const Mesh& mesh, const double* __restrict pos,
+                         const double* __restrict scale, const double* __restrict force,
+                         std::size_t nb, double rho_f, std::uint32_t* __restrict hb,
+                         double* __restrict cb, double* __restrict db) {
+  const double inv_rho = 1.0 / rho_f;
   const AxisLocator &X = mesh.ax[0], &Y = mesh.ax[1], &Z = mesh.ax[2];
-  const double *xf = X.xf.data(), *yf = Y.xf.data(), *zf = Z.xf.data();
-  const double *wx = X.w.data(), *wy = Y.w.data(), *wz = Z.w.data();
-  const int *tx = X.table.data(), *ty = Y.table.data(), *tz = Z.table.data();
+  const double* __restrict xf = X.xf.data();
+  const double* __restrict yf = Y.xf.data();
+  const double* __restrict zf = Z.xf.data();
+  const double* __restrict wx = X.w.data();
+  const double* __restrict wy = Y.w.data();
+  const double* __restrict wz = Z.w.data();
+  const int* __restrict tx = X.table.data();
+  const int* __restrict ty = Y.table.data();
+  const int* __restrict tz = Z.table.data();
   const std::uint32_t nx = static_cast<std::uint32_t>(mesh.nx), ny = static_cast<std::uint32_t>(mesh.ny);
-  const double x0[3] = {X.x0, Y.x0, Z.x0}, ib[3] = {X.inv_bin, Y.inv_bin, Z.inv_bin},
-               sm[3] = {X.smax, Y.smax, Z.smax};
-  const int nm[3] = {X.n - 1, Y.n - 1, Z.n - 1};
-  auto cell = [&](int a, const int* table, const double* f, double x) {
-    double s = (x - x0[a]) * ib[a];
-    s = s > 0.0 ? s : 0.0;
-    s = s < sm[a] ? s : sm[a];
-    int c = table[static_cast<int>(s)];
-    c += static_cast<int>(x >= f[c + 1]) & static_cast<int>(c < nm[a]);
-    return c;
-  };
+  const double x0x = X.x0, x0y = Y.x0, x0z = Z.x0;
+  const double ibx = X.inv_bin, iby = Y.inv_bin, ibz = Z.inv_bin;
+  const double smx = X.smax, smy = Y.smax, smz = Z.smax;
+  const int nmx = X.n - 1, nmy = Y.n - 1, nmz = Z.n - 1;
   for (std::size_t b = 0; b < nb; ++b) {
-    const int i = cell(0, tx, xf, pos[3 * b]), j = cell(1, ty, yf, pos[3 * b + 1]),
-              k = cell(2, tz, zf, pos[3 * b + 2]);
+    const int i = cell_of(pos[3 * b], x0x, ibx, smx, nmx, tx, xf);
+    const int j = cell_of(pos[3 * b + 1], x0y, iby, smy, nmy, ty, yf);
+    const int k = cell_of(pos[3 * b + 2], x0z, ibz, smz, nmz, tz, zf);
     const std::uint32_t h = static_cast<std::uint32_t>(i) +
                             nx * (static_cast<std::uint32_t>(j) + ny * static_cast<std::uint32_t>(k));
     const double vol = wx[i] * wy[j] * wz[k];
     double sc = 1.0;
     if constexpr (scaled) sc = scale[b];
+    const double c = -sc * 1.0 * inv_rho / vol;
     hb[b] = h;
-    vb[b] = vol;
-    cb[b] = -sc * 1.0 * inv_rho / vol;
+    cb[b] = c;
+    for (int a = 0; a < 3; ++a) db[3 * b + a] = 0.0 + (c * force[3 * b + a]) * vol * rho_f;
   }
 }
 
-inline void cell_block(const Mesh& mesh, const double* pos, const double* scale, std::size_t nb,
-                       double inv_rho, std::uint32_t* hb, double* cb, double* vb) {
-  if (scale) cell_block_t<true>(mesh, pos, scale, nb, inv_rho, hb, cb, vb);
-  else cell_block_t<false>(mesh, pos, scale, nb, inv_rho, hb, cb, vb);
+inline void cell_block(const Mesh& mesh, const double* pos, const double* scale,
+                       const double* force, std::size_t nb, double rho_f, std::uint32_t* hb,
+                       double* cb, double* db) {
+  if (scale) cell_block_t<true>(mesh, pos, scale, force, nb, rho_f, hb, cb, db);
+  else cell_block_t<false>(mesh, pos, scale, force, nb, rho_f, hb, cb, db);
 }
 
 // Add the reaction -F_p * scale_p / (V_c rho_f) [m/s^2] of N particles into the cell-centred
@@ -875,11 +1154,36 @@ inline DepositStats deposit(const Mesh& mesh, std::size_t n, const double* pos, 
   for (std::size_t q0 = 0; q0 < n; q0 += kBlock) {
     const std::size_t q1 = std::min(n, q0 + kBlock);
     if (fast_cell) {
-      // host cells in one pass (deposit_one's inline arithmetic, so the same bits), then the
-      // rare particles whose host cell is solid by the general path
+      // host cells, coefficients and deposited forces in one vectorised pass (deposit_one's
+      // inline arithmetic, so the same bits), then the solid check and the prefetch of the
+      // body-force entries; a block whose host cells are all fluid (the rule) is added in one
+      // short loop, a block with a solid host cell goes through the general path below
       alignas(64) std::uint32_t hb[kBlock];
-      alignas(64) double cb[kBlock], vb[kBlock];
-      cell_block(mesh, pos + 3 * q0, scale ? scale + q0 : nullptr, q1 - q0, 1.0 / rho_f, hb, cb, vb);
+      alignas(64) double cb[kBlock], db[3 * kBlock];
+      const std::size_t nb = q1 - q0;
+      cell_block(mesh, pos + 3 * q0, scale ? scale + q0 : nullptr, force + 3 * q0, nb, rho_f, hb,
+                 cb, db);
+      bool any_solid = false;
+      for (std::size_t b = 0; b < nb; ++b) {
+        any_solid |= solid[hb[b]] != 0;
+        __builtin_prefetch(bf + 3 * static_cast<std::size_t>(hb[b]), 1);
+      }
+      if (!any_solid) [[likely]] {
+        const std::size_t t0 = scr.touched.size();
+        scr.touched.resize(t0 + nb);
+        std::uint32_t* tch = scr.touched.data() + t0;
+        const double* F = force + 3 * q0;
+        for (std::size_t b = 0; b < nb; ++b) {
+          const std::size_t h = hb[b];
+          const double c = cb[b];
+          bf[3 * h] += c * F[3 * b];
+          bf[3 * h + 1] += c * F[3 * b + 1];
+          bf[3 * h + 2] += c * F[3 * b + 2];
+          tch[b] = hb[b];
+          for (int a = 0; a < 3; ++a) st.deposited[a] += db[3 * b + a];
+        }
+        continue;
+      }
       for (std::size_t q = q0; q < q1; ++q) {
         const std::size_t b = q - q0;
         if (solid[hb[b]]) [[unlikely]] {
@@ -889,11 +1193,9 @@ inline DepositStats deposit(const Mesh& mesh, std::size_t n, const double* pos, 
         } else {
           cells[8 * b] = hb[b];
           coef[8 * b] = cb[b];
-          for (int a = 0; a < 3; ++a) dep[3 * b + a] = 0.0 + (cb[b] * force[3 * q + a]) * vb[b] * rho_f;
+          for (int a = 0; a < 3; ++a) dep[3 * b + a] = db[3 * b + a];
           cnt[b] = 1;
         }
-        for (int r = 0; r < cnt[b]; ++r)
-          __builtin_prefetch(bf + 3 * static_cast<std::size_t>(cells[8 * b + r]), 1);
       }
     } else {
       for (std::size_t q = q0; q < q1; ++q) {

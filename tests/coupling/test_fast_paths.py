@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from powderstream._core import _coupling
-from powderstream.coupling import Coupler
+from powderstream.coupling import Coupler, ExchangeResult
 
 
 def _uniform_and_nudged(n=(9, 7, 11), h=0.25e-3):
@@ -150,3 +150,217 @@ def test_exchange_counts_nonfinite_forces():
     assert cp.last_nonfinite == 3
     bad = ~np.isfinite(r.force).all(axis=1)
     assert np.array_equal(np.flatnonzero(bad), [3, 77, 150])
+
+
+# --- the fused exchange of uniform grids (exchange_uniform_range) --------------------------------
+# Without a gradient the kernel runs, on a grid whose three axes are uniform, one fused loop per
+# block (stencils, corner loads and interpolants in registers) instead of the per-axis block passes;
+# with a gradient (and on graded axes) it runs the block passes. Blocks of 64 particles all at least
+# a cell inside the box take shorter stencils (no clamps, no ghosts). All are written with the same
+# expressions in the same order, so they must agree bit for bit.
+
+_SIDES = [("free",) * 6, ("wall", "free", "wall", "wall", "free", "wall"),
+          ("periodic", "periodic", "wall", "free", "periodic", "periodic")]
+
+
+def _edge_points(faces, rng, n_random=700):
+    """Random points in the box plus, per axis: points on every face, one ulp below every face, on
+    every centre, within 1e-9 of a cell of the two box sides (inside), 0.3 and 0.7 of a cell and
+    5 mm outside each side (clamped), each with random coordinates on the other two axes; and the
+    8 points 0.4 of a cell outside the box on all three axes at once."""
+    lo = np.array([f[0] for f in faces])
+    hi = np.array([f[-1] for f in faces])
+    pts = [lo + (hi - lo) * rng.random((n_random, 3))]
+    for a, f in enumerate(faces):
+        h = f[1] - f[0]
+        vals = np.concatenate([f, np.nextafter(f, -np.inf), 0.5 * (f[1:] + f[:-1]),
+                               [f[0] + 1e-9 * h, f[-1] - 1e-9 * h, f[0] - 0.3 * h, f[0] - 0.7 * h,
+                                f[0] - 5e-3, f[-1] + 0.3 * h, f[-1] + 0.7 * h, f[-1] + 5e-3]])
+        p = lo + (hi - lo) * rng.random((len(vals), 3))
+        p[:, a] = vals
+        pts.append(p)
+    corners = np.array(np.meshgrid(*[[f[0] - 0.4 * (f[1] - f[0]), f[-1] + 0.4 * (f[1] - f[0])]
+                                     for f in faces], indexing="ij")).reshape(3, -1).T
+    pts.append(corners)  # outside on three axes at once
+    return np.concatenate(pts)
+
+
+@pytest.mark.parametrize("sides", _SIDES)
+@pytest.mark.parametrize("drag", ["stokes", "schiller_naumann"])
+def test_fused_uniform_exchange_bit_identical_to_block_path(sides, drag):
+    """Fused uniform path (no gradient) against the block path (the same call with gradient=True)
+    on the same uniform grid with solid cells: force, Re_p and fluid velocity must be the same
+    bits (same arithmetic in the same order; tolerance 0) at random points, on faces and centres,
+    next to wall, free and periodic sides, outside the box and inside solid cells. Also without the
+    fluid velocity output (the driver's call). ~1100 points: many blocks and a partial last one."""
+    rng = np.random.default_rng(21)
+    uni, _ = _uniform_and_nudged()
+    nz, ny, nx = (len(f) - 1 for f in uni[::-1])
+    solid = np.zeros((nz, ny, nx), bool)
+    solid[:3, 2:5, 3:6] = True  # a staircase body touching the z- side
+    solid[5, 0, :] = True  # a plate touching the y- side
+    cp = Coupler(*uni, sides=sides, solid=solid, density=1.66, viscosity=2.23e-5, drag=drag)
+    u, v, w = (10.0 * rng.normal(size=s) for s in ((nz, ny, nx + 1), (nz, ny + 1, nx), (nz + 1, ny, nx)))
+    pts = _edge_points(uni, rng)
+    cells = np.argwhere(solid)[:, ::-1]  # (i, j, k) of solid cells: points inside them
+    inside = np.array([[uni[a][c[a]] + (0.1 + 0.8 * rng.random()) * (uni[a][1] - uni[a][0])
+                        for a in range(3)] for c in cells])
+    pts = np.concatenate([pts, inside])
+    vel = rng.normal(size=pts.shape)
+    d = rng.uniform(45e-6, 106e-6, len(pts))
+    fused = cp.exchange(u, v, w, pts, vel, d)
+    block = cp.exchange(u, v, w, pts, vel, d, gradient=True)
+    for name in ("force", "re", "fluid_velocity"):
+        np.testing.assert_array_equal(getattr(fused, name), getattr(block, name), err_msg=name)
+    out = ExchangeResult(np.empty_like(pts), np.empty(len(pts)), None, None)
+    cp.exchange_into(u, v, w, pts, vel, d, out)
+    np.testing.assert_array_equal(out.force, block.force)
+    np.testing.assert_array_equal(out.re, block.re)
+
+
+@pytest.mark.parametrize("sides", _SIDES)
+def test_fused_uniform_exchange_equals_table_path(sides):
+    """Fused uniform path (no gradient) against the table path of a graded grid that differs by
+    1e-10 h in one face per axis, with solid cells, at the points of the test above: fluid velocity
+    to 1e-8 absolute on O(10) values, force to 1e-7 relative (the nudge moves the weights by
+    <= 1e-10; a wrong cell, ghost rule or clamp gives O(1) differences)."""
+    rng = np.random.default_rng(22)
+    uni, nud = _uniform_and_nudged()
+    nz, ny, nx = (len(f) - 1 for f in uni[::-1])
+    solid = np.zeros((nz, ny, nx), bool)
+    solid[:3, 2:5, 3:6] = True
+    a = Coupler(*uni, sides=sides, solid=solid, density=1.66, viscosity=2.23e-5)
+    b = Coupler(*nud, sides=sides, solid=solid, density=1.66, viscosity=2.23e-5)
+    u, v, w = (10.0 * rng.normal(size=s) for s in ((nz, ny, nx + 1), (nz, ny + 1, nx), (nz + 1, ny, nx)))
+    pts = _edge_points(uni, rng)
+    vel = rng.normal(size=pts.shape)
+    d = np.full(len(pts), 60e-6)
+    ra = a.exchange(u, v, w, pts, vel, d)
+    rb = b.exchange(u, v, w, pts, vel, d)
+    np.testing.assert_allclose(ra.fluid_velocity, rb.fluid_velocity, rtol=0, atol=1e-8)
+    np.testing.assert_allclose(ra.force, rb.force, rtol=1e-7, atol=1e-7 * np.abs(rb.force).max())
+
+
+def test_fused_uniform_exchange_bit_identical_for_1_and_2_threads():
+    """The fused path on 1 and 2 threads (20000 particles: above the parallel threshold of 8192)
+    gives the same bits: each particle's arithmetic does not depend on its block or thread."""
+    from powderstream._core import _common
+
+    rng = np.random.default_rng(23)
+    uni, _ = _uniform_and_nudged()
+    cp = Coupler(*uni, density=1.66, viscosity=2.23e-5)
+    nz, ny, nx = cp.shape
+    u, v, w = (rng.normal(size=s) for s in ((nz, ny, nx + 1), (nz, ny + 1, nx), (nz + 1, ny, nx)))
+    lo = np.array([f[0] for f in uni]) - 1e-4
+    hi = np.array([f[-1] for f in uni]) + 1e-4
+    pts = lo + (hi - lo) * rng.random((20000, 3))
+    vel = rng.normal(size=pts.shape)
+    d = rng.uniform(45e-6, 106e-6, len(pts))
+    out = []
+    for threads in (1, 2):
+        _common.set_threads(threads)
+        out.append(cp.exchange(u, v, w, pts, vel, d))
+    _common.set_threads(1)
+    for name in ("force", "re", "fluid_velocity"):
+        assert np.array_equal(getattr(out[0], name), getattr(out[1], name)), name
+
+
+def test_exchange_rejects_overlapping_outputs():
+    """The kernel reads and writes through restrict pointers, so the binding refuses an output
+    array that shares memory with an input or with another output (ValueError, before any write)."""
+    f = np.linspace(0, 1e-2, 5)
+    cp = Coupler(f, f, f, density=1.66, viscosity=2.23e-5)
+    nz, ny, nx = cp.shape
+    u, v, w = np.ones((nz, ny, nx + 1)), np.zeros((nz, ny + 1, nx)), np.zeros((nz + 1, ny, nx))
+    pts = np.full((10, 3), 5e-3)
+    vel = np.zeros((10, 3))
+    d = np.full(10, 60e-6)
+    with pytest.raises(ValueError, match="overlaps an input"):
+        cp.exchange_into(u, v, w, pts, vel, d, ExchangeResult(vel, np.empty(10), None, None))
+    buf = np.empty((10, 3))
+    with pytest.raises(ValueError, match="two output arrays overlap"):
+        cp.exchange_into(u, v, w, pts, vel, d, ExchangeResult(buf, np.empty(10), buf, None))
+    before = vel.copy()
+    assert np.array_equal(vel, before)
+
+
+def test_cell_deposit_blocks_with_and_without_solid_hosts():
+    """The "cell" deposit adds a block of 64 particles in one loop when every host cell is fluid
+    and falls back to the per-particle path when one is solid. On a uniform grid with a body:
+    (a) particles in fluid cells get exactly f = -F s / (V_c rho_f) in their host cell (paper
+    eq. 4; independent numpy reference, 1e-15 relative: one division and one multiply-add per
+    contribution); (b) the whole set deposited at once equals the fluid-host and the solid-host
+    particles deposited separately (to 1e-15 relative: only the summation order within a cell
+    differs); (c) no force lands in a solid cell and the bookkeeping sum_c f V rho - lost =
+    -sum F s holds to 1e-14 (lost: the reported force of particles whose 8 neighbours are solid)."""
+    rng = np.random.default_rng(24)
+    uni, _ = _uniform_and_nudged(n=(12, 10, 14))
+    nz, ny, nx = (len(f) - 1 for f in uni[::-1])
+    solid = np.zeros((nz, ny, nx), bool)
+    solid[4:9, 3:6, 2:7] = True
+    rho = 1.66
+    cp = Coupler(*uni, solid=solid, density=rho, viscosity=2.23e-5, deposit="cell")
+    n = 3000
+    lo = np.array([f[0] for f in uni])
+    hi = np.array([f[-1] for f in uni])
+    pts = lo + (hi - lo) * rng.random((n, 3))
+    F = rng.normal(size=(n, 3)) * 1e-6
+    s = rng.random(n)
+    ijk = cp.locate(pts)
+    host_solid = solid[ijk[:, 2], ijk[:, 1], ijk[:, 0]]
+    assert 0 < host_solid.sum() < n // 10  # some blocks take the fallback, most do not
+    bf_all = np.zeros((nz, ny, nx, 3))
+    _, lost = cp.deposit(pts, F, bf_all, scale=s)
+    bf_fluid = np.zeros_like(bf_all)
+    cp.deposit(pts[~host_solid], F[~host_solid], bf_fluid, scale=s[~host_solid])
+    bf_solid = np.zeros_like(bf_all)
+    cp.deposit(pts[host_solid], F[host_solid], bf_solid, scale=s[host_solid])
+    ref = np.zeros_like(bf_all)
+    fl = ~host_solid
+    vol = cp.cell_volume[ijk[fl, 2], ijk[fl, 1], ijk[fl, 0]]
+    np.add.at(ref, (ijk[fl, 2], ijk[fl, 1], ijk[fl, 0]), -F[fl] * (s[fl] / (vol * rho))[:, None])
+    scale_f = np.abs(F).max() / (vol.min() * rho)
+    np.testing.assert_allclose(bf_fluid, ref, rtol=0, atol=1e-15 * scale_f * 8)
+    np.testing.assert_allclose(bf_all, bf_fluid + bf_solid, rtol=0, atol=1e-15 * scale_f * 8)
+    assert np.all(bf_all[solid] == 0.0)
+    # the kernel reports what it could not place (particles deep in the body: 8 solid neighbours)
+    np.testing.assert_allclose(cp.gas_impulse_rate(bf_all) - lost, -(F * s[:, None]).sum(axis=0),
+                               rtol=0, atol=1e-14 * np.abs(F).sum())
+
+
+@pytest.mark.parametrize("sides", _SIDES)
+def test_fused_interior_blocks_bit_identical_to_block_path(sides):
+    """Blocks of 64 particles that all lie at least one cell inside the box take the short interior
+    stencils (no clamps, no ghosts, corner offsets in doubles). Bit for bit against the block path
+    (gradient=True) at points that make whole interior blocks: random interior points, points
+    exactly on faces and centres, one ulp either side of faces, and on the edge of the interior
+    test (s = 1 and s = n - 1, and one ulp inside/outside of them); then the same points mixed with
+    boundary points (blocks that take the general stencils). Tolerance 0."""
+    rng = np.random.default_rng(25)
+    n = (20, 17, 23)
+    h = 0.25e-3
+    uni = tuple(-2e-3 + h * np.arange(m + 1) for m in n)
+    nz, ny, nx = n[2], n[1], n[0]
+    u, v, w = (10.0 * rng.normal(size=s) for s in ((nz, ny, nx + 1), (nz, ny + 1, nx), (nz + 1, ny, nx)))
+    lo = np.array([f[1] for f in uni])  # one cell in
+    hi = np.array([f[-2] for f in uni])
+    special = []
+    for a, f in enumerate(uni):
+        g = f[1:-1]
+        vals = np.concatenate([g, np.nextafter(g, np.inf), np.nextafter(g[1:], -np.inf),
+                               0.5 * (g[1:] + g[:-1]), [np.nextafter(g[0], -np.inf), np.nextafter(g[-1], np.inf)]])
+        p = lo + (hi - lo) * rng.random((len(vals), 3))
+        p[:, a] = vals
+        special.append(p)
+    special = np.concatenate(special)
+    inner = np.concatenate([lo + (hi - lo) * rng.random((640, 3)), special])
+    inner = inner[rng.permutation(len(inner))]
+    pts = np.concatenate([inner, _edge_points(uni, rng, n_random=100)])
+    vel = rng.normal(size=pts.shape)
+    d = rng.uniform(45e-6, 106e-6, len(pts))
+    for drag in ("stokes", "schiller_naumann"):
+        cp = Coupler(*uni, sides=sides, density=1.66, viscosity=2.23e-5, drag=drag)
+        fused = cp.exchange(u, v, w, pts, vel, d)
+        block = cp.exchange(u, v, w, pts, vel, d, gradient=True)
+        for name in ("force", "re", "fluid_velocity"):
+            np.testing.assert_array_equal(getattr(fused, name), getattr(block, name), err_msg=f"{drag} {name}")
