@@ -484,18 +484,21 @@ def write_md(result: dict, out: Path) -> None:
         it = p["pressure_iterations"] / max(1, p["pressure_solves"])
         lines += ["## What limits the rest", "",
                   f"- The pressure solve is {100 * p['pressure'] / t:.0f} % of a nozzle step ({it:.1f} CG iterations per "
-                  "solve: about 1 in the first corrector (relTol 0.05) and 4-5 in the last, to 1e-6). The multigrid "
+                  "solve: 1-2 in the first corrector (relTol 0.05, from the pressure extrapolated in time) and 4-5 in "
+                  "the last, to 1e-6; a start from rest as here needs more than the developed flow). The multigrid "
                   "now converges on the nozzle as fast as in an open box (factor ~0.11 per iteration, was 0.25 before "
                   "the coarse cells inside the body took their fluid neighbours' mean, tests/cfd/test_solver.py). Per "
                   "iteration it moves about 200 B per cell: about 130 B in the double CG passes (direction update "
                   "fused with q = A d: d, x, the four operator arrays, q; the residual update with the "
-                  "single-precision V-cycle input; the reductions r.z, q.z) and the V-cycle, whose red-black "
-                  "half-sweeps also compute the cells of the other colour (blended, so that they vectorise: the "
-                  "V-cycle runs at the speed of its arithmetic, not of memory). More smoothing sweeps (3 or 4 per "
-                  "leg) cut the iterations but not the time (measured again after the change above).",
+                  "single-precision V-cycle input; the reductions r.z, q.z) and the V-cycle (single precision, the "
+                  "red-black half-sweeps as stride-2 loops over one colour, fused into two passes per level on one "
+                  "thread). More smoothing sweeps (3 or 4 per leg) cut the iterations but not the time, one cut "
+                  "them too little (measured again after the change above); 512-bit vectors for the gas core "
+                  "measured the same as GCC's default 256.",
                   f"- The momentum evaluations (3 per step: predictor and 2 correctors) are {100 * p['momentum'] / t:.0f} %: "
-                  "vectorised, the van Leer limiter's 6 divisions per face dominate; each face value is computed "
-                  "by both control volumes that share it (twice the limiter work of a face-based sweep).",
+                  "vectorised; the van Leer limiter costs ~20 ms of them (the same sweep with linear convection: "
+                  "33 ms), not by its divisions (one division for two faces measured slower); each face value is "
+                  "computed by both control volumes that share it, so a face-based sweep could save part of it.",
                   f"- Velocity corrections with ghost layers {100 * p['correct'] / t:.0f} %, face forces "
                   f"{100 * p['forces'] / t:.0f} %, state copies and the blow-up guard "
                   f"{100 * (p['copy_state'] + p['guard']) / t:.0f} %: vectorised single passes over memory, at the "
