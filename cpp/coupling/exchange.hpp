@@ -658,6 +658,34 @@ inline void interp_block(const View3& f, const AxisBlock S[3], std::size_t nb, d
   }
 }
 
+// Re_p, the drag law and the force for nb particles of a block, from the gas velocity at their
+// centres (uf0, uf1, uf2), their velocities vp (stride 3) and diameters d; one loop without calls
+// or branches (vectorised). Returns the number of particles with a non-finite force.
+template <DragLaw law>
+inline std::size_t drag_rows(const double* __restrict uf0, const double* __restrict uf1,
+                             const double* __restrict uf2, const double* __restrict vp,
+                             const double* __restrict d, double rho_f, double mu, std::size_t nb,
+                             double* __restrict f, double* __restrict reo) {
+  const double kmu = 3.0 * std::numbers::pi * mu;
+  std::size_t bad = 0;
+  for (std::size_t b = 0; b < nb; ++b) {
+    const double rx = uf0[b] - vp[3 * b], ry = uf1[b] - vp[3 * b + 1], rz = uf2[b] - vp[3 * b + 2];
+    // Re_p = rho_f |u_f - u_p| d / mu (DESIGN section 5), computed once, used by the law.
+    const double re = rho_f * std::sqrt(rx * rx + ry * ry + rz * rz) * d[b] / mu;
+    // F = 3 pi mu d (u_f - u_p) f(Re_p) (paper eq. 3 times the law's correction).
+    const double k = kmu * d[b] * drag_factor_t<law>(re);
+    const double fx = k * rx, fy = k * ry, fz = k * rz;
+    f[3 * b] = fx;
+    f[3 * b + 1] = fy;
+    f[3 * b + 2] = fz;
+    reo[b] = re;
+    constexpr double big = 1.7976931348623157e308;  // |x| <= DBL_MAX is false for NaN and inf
+    bad += static_cast<std::size_t>(!(std::fabs(fx) <= big) | !(std::fabs(fy) <= big) |
+                                    !(std::fabs(fz) <= big));
+  }
+  return bad;
+}
+
 // One block [q0, q1) of the exchange: stencils per axis, the three components, then Re_p, the
 // drag law and the force in one loop without calls or branches (vectorised). Returns the number
 // of particles with a non-finite force.
@@ -678,25 +706,12 @@ inline std::size_t exchange_block(const Mesh& mesh, const View3& u, const View3&
   const double* d = diam + q0;
   double* f = out.force + 3 * q0;
   double* reo = out.re + q0;
-  const double kmu = 3.0 * std::numbers::pi * mu;
-  std::size_t bad = 0;
-  for (std::size_t b = 0; b < nb; ++b) {
-    const double rx = uf[0][b] - vp[3 * b], ry = uf[1][b] - vp[3 * b + 1],
-                 rz = uf[2][b] - vp[3 * b + 2];
-    // Re_p = rho_f |u_f - u_p| d / mu (DESIGN section 5), computed once, used by the law.
-    const double re = rho_f * std::sqrt(rx * rx + ry * ry + rz * rz) * d[b] / mu;
-    // F = 3 pi mu d (u_f - u_p) f(Re_p) (paper eq. 3 times the law's correction).
-    const double k = kmu * d[b] * drag_factor_t<law>(re);
-    const double fx = k * rx, fy = k * ry, fz = k * rz;
-    f[3 * b] = fx;
-    f[3 * b + 1] = fy;
-    f[3 * b + 2] = fz;
-    reo[b] = re;
-    // |x| <= DBL_MAX is false for NaN and inf
-    constexpr double big = 1.7976931348623157e308;
-    bad += static_cast<std::size_t>(!(std::fabs(fx) <= big) | !(std::fabs(fy) <= big) |
-                                    !(std::fabs(fz) <= big));
-  }
+  // uf[c][0..nb) were written by interp_block above; GCC cannot see that through the inlined
+  // restrict arguments and warns (a false positive)
+#pragma GCC diagnostic push
+#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
+  std::size_t bad = drag_rows<law>(uf[0], uf[1], uf[2], vp, d, rho_f, mu, nb, f, reo);
+#pragma GCC diagnostic pop
   if (out.fluid_u) {
     double* o = out.fluid_u + 3 * q0;
     for (std::size_t b = 0; b < nb; ++b) {
@@ -774,6 +789,21 @@ inline UniformStencil uniform_stencil(const UniformAxis A, double x) {
   return S;
 }
 
+// The trilinear blend of the 8 corner values a[qz][qy][qx]: linear in x along each row, then the
+// rows weighted in y and z, in this fixed order (interp_block spells out the same sums for its
+// derivatives): every path gives the same bits.
+inline double trilinear_blend(double a000, double a001, double a010, double a011, double a100,
+                              double a101, double a110, double a111, double wx0, double wx1,
+                              double wy0, double wy1, double wz0, double wz1) {
+  const double l00 = wx0 * a000 + wx1 * a001, l01 = wx0 * a010 + wx1 * a011;
+  const double l10 = wx0 * a100 + wx1 * a101, l11 = wx0 * a110 + wx1 * a111;
+  double v = wy0 * wz0 * l00;
+  v += wy1 * wz0 * l01;
+  v += wy0 * wz1 * l10;
+  v += wy1 * wz1 * l11;
+  return v;
+}
+
 // Trilinear value from the 8 corners (rows (qz, qy), two nodes along x each): interp_block's
 // sums in interp_block's order.
 using I64 = std::int64_t;
@@ -787,13 +817,7 @@ inline double trilinear_value(const double* __restrict data, I64 sk, I64 sj, I64
                a011 = data[r01 + o1];
   const double a100 = data[r10 + o0], a101 = data[r10 + o1], a110 = data[r11 + o0],
                a111 = data[r11 + o1];
-  const double l00 = wx0 * a000 + wx1 * a001, l01 = wx0 * a010 + wx1 * a011;
-  const double l10 = wx0 * a100 + wx1 * a101, l11 = wx0 * a110 + wx1 * a111;
-  double v = wy0 * wz0 * l00;
-  v += wy1 * wz0 * l01;
-  v += wy0 * wz1 * l10;
-  v += wy1 * wz1 * l11;
-  return v;
+  return trilinear_blend(a000, a001, a010, a011, a100, a101, a110, a111, wx0, wx1, wy0, wy1, wz0, wz1);
 }
 
 // The same stencils for a point at least one cell inside the box on this axis, 1 <= s <= n - 1:
@@ -846,13 +870,7 @@ inline double trilinear_interior(const double* __restrict d000, const double* __
   const std::int64_t o = static_cast<std::int64_t>(iz * sk + (iy * sj + ix * si));
   const double a000 = d000[o], a001 = d001[o], a010 = d010[o], a011 = d011[o];
   const double a100 = d100[o], a101 = d101[o], a110 = d110[o], a111 = d111[o];
-  const double l00 = wx0 * a000 + wx1 * a001, l01 = wx0 * a010 + wx1 * a011;
-  const double l10 = wx0 * a100 + wx1 * a101, l11 = wx0 * a110 + wx1 * a111;
-  double v = wy0 * wz0 * l00;
-  v += wy1 * wz0 * l01;
-  v += wy0 * wz1 * l10;
-  v += wy1 * wz1 * l11;
-  return v;
+  return trilinear_blend(a000, a001, a010, a011, a100, a101, a110, a111, wx0, wx1, wy0, wy1, wz0, wz1);
 }
 
 // The 8 shifted base pointers of one field for trilinear_interior.
@@ -880,7 +898,6 @@ inline std::size_t exchange_uniform_range(
   const I64 usk = u.sk, usj = u.sj, usi = u.si, vsk = v.sk, vsj = v.sj, vsi = v.si,
             wsk = w.sk, wsj = w.sj, wsi = w.si;
   const Corners U(ud, usk, usj, usi), V(vd, vsk, vsj, vsi), W(wd, wsk, wsj, wsi);
-  const double kmu = 3.0 * std::numbers::pi * mu;
   std::size_t bad = 0;
   alignas(64) double ufb[3][kBlock];
   for (std::size_t b0 = q0; b0 < q1; b0 += kBlock) {
@@ -930,22 +947,7 @@ inline std::size_t exchange_uniform_range(
     const double* __restrict d = diam + b0;
     double* __restrict fo = f + 3 * b0;
     double* __restrict ro = reo + b0;
-    for (std::size_t b = 0; b < nb; ++b) {
-      const double rx = ufb[0][b] - vp[3 * b], ry = ufb[1][b] - vp[3 * b + 1],
-                   rz = ufb[2][b] - vp[3 * b + 2];
-      // Re_p = rho_f |u_f - u_p| d / mu (DESIGN section 5), computed once, used by the law.
-      const double re = rho_f * std::sqrt(rx * rx + ry * ry + rz * rz) * d[b] / mu;
-      // F = 3 pi mu d (u_f - u_p) f(Re_p) (paper eq. 3 times the law's correction).
-      const double k = kmu * d[b] * drag_factor_t<law>(re);
-      const double fx = k * rx, fy = k * ry, fz = k * rz;
-      fo[3 * b] = fx;
-      fo[3 * b + 1] = fy;
-      fo[3 * b + 2] = fz;
-      ro[b] = re;
-      constexpr double big = 1.7976931348623157e308;  // |x| <= DBL_MAX is false for NaN and inf
-      bad += static_cast<std::size_t>(!(std::fabs(fx) <= big) | !(std::fabs(fy) <= big) |
-                                      !(std::fabs(fz) <= big));
-    }
+    bad += drag_rows<law>(ufb[0], ufb[1], ufb[2], vp, d, rho_f, mu, nb, fo, ro);
     if constexpr (with_u) {
       double* __restrict o = uo + 3 * b0;
       for (std::size_t b = 0; b < nb; ++b) {
