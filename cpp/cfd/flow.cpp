@@ -51,6 +51,15 @@ double max_rows(int ny, int nz, bool par, F&& row_max) {
   for (double v : part) m = std::max(m, v);  // max is order independent; NaN is caught below
   return m;
 }
+// dst = src (same size) in static chunks over the threads when the grid is large.
+void copy_parallel(std::vector<double>& dst, const std::vector<double>& src) {
+  const long n = static_cast<long>(src.size());
+  if (static_cast<long>(dst.size()) != n) dst.resize(n);
+  double* __restrict d = dst.data();
+  const double* __restrict s = src.data();
+#pragma omp parallel for simd schedule(static) if (n > 4 * kOmpMinCells)
+  for (long q = 0; q < n; ++q) d[q] = s[q];
+}
 }  // namespace
 
 Flow::Flow(Grid grid, FlowParams p_, std::array<int, 6> sides_,
@@ -859,12 +868,17 @@ StepInfo Flow::step(double dt_in) {
   if (!(dt > 0.0) || !std::isfinite(dt)) throw DivergenceError("time step is not finite");
   info.dt = dt;
   double tp = cpu_now();
-  for (int c = 0; c < 3; ++c) old[c] = vel[c];
-  p_old = p;
+  // the state for the restore on failure (parallel copies: serial memcpy of ~30 B per cell
+  // would be a few % of a two-thread step)
+  copy_parallel(old[0], vel[0]);
+  copy_parallel(old[1], vel[1]);
+  copy_parallel(old[2], vel[2]);
+  copy_parallel(p_old, p);
   times.copy_state += cpu_now() - tp;
   tp = cpu_now();
   free_bc_pressure();
-  phib_ = pb;
+  if (phib_.size() != pb.size()) phib_.resize(pb.size());
+  copy_parallel(phib_, pb);
   set_current_dt(dt);
   times.boundary += cpu_now() - tp;
   tp = cpu_now();
@@ -941,17 +955,19 @@ StepInfo Flow::step(double dt_in) {
   // Divergence / blow-up guard: keep the last good state.
   tp = cpu_now();
   double vmax = 0.0, dmax = 0.0;
-  bool finite = true;
+  long nbad = 0;
   for (int c = 0; c < 3; ++c) {
     const double* U = vel[c].data();
     const double* O = old[c].data();
     const std::uint8_t* fl = flag[c].data();
     const int mx = g.nx + (c == 0), my = g.ny + (c == 1), mz = g.nz + (c == 2);
+    // max is order independent and the count exact: the same result on any thread count
+#pragma omp parallel for collapse(2) schedule(static) reduction(max : vmax, dmax) reduction(+ : nbad) if (parallel())
     for (int k = 0; k < mz; ++k)
       for (int j = 0; j < my; ++j) {
         const long P0 = g.index(0, j, k);
-        long bad = 0;  // |u| <= DBL_MAX is false for NaN and inf; max is order independent
-        double vm = vmax, dm = dmax;
+        long bad = 0;  // |u| <= DBL_MAX is false for NaN and inf
+        double vm = 0.0, dm = 0.0;
 #pragma omp simd reduction(max : vm, dm) reduction(+ : bad)
         for (int i = 0; i < mx; ++i) {
           const double u = U[P0 + i];
@@ -961,11 +977,12 @@ StepInfo Flow::step(double dt_in) {
           const double d = (fl[P0 + i] & kNotSolved) ? 0.0 : std::fabs(u - O[P0 + i]);
           dm = std::max(dm, d);
         }
-        vmax = vm;
-        dmax = dm;
-        if (bad) finite = false;
+        vmax = std::max(vmax, vm);
+        dmax = std::max(dmax, dm);
+        nbad += bad;
       }
   }
+  const bool finite = nbad == 0;
   if (!finite || vmax > prm.speed_limit) {
     restore();
     std::ostringstream os;
@@ -975,7 +992,7 @@ StepInfo Flow::step(double dt_in) {
                              : std::string("non-finite velocity"));
     throw DivergenceError(os.str());
   }
-  p_prev = p_old;  // p^n (a copy, not a swap: Python holds views of the buffer)
+  copy_parallel(p_prev, p_old);  // p^n (a copy, not a swap: Python holds views of the buffer)
   dt_prev = dt;
   p = phi;
   times.guard += cpu_now() - tp;

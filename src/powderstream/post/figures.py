@@ -126,7 +126,10 @@ def plot_speed_vs_diameter(path, crossings: PlaneCrossings, t_window, plane: int
     ax.set_title(f"z = {crossings.planes_z[plane] * 1e3:.3g} mm")
     ax.set_xlabel("diameter [$\\mu$m]")
     ax.set_ylabel("speed [m/s]")
-    ax.legend(fontsize=8)
+    if len(pc):
+        ax.legend(fontsize=8)
+    else:  # no particle crossed this plane downward in the window: say so instead of an empty legend
+        ax.text(0.5, 0.5, "no crossings in the window", transform=ax.transAxes, ha="center", va="center")
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return Path(path)
