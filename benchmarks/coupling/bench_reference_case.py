@@ -91,7 +91,8 @@ def measure(case: Case, fill: float, window: float, threads: int, label: str, co
     gas solver whose state is mapped onto the case grid as the start (None: from rest)."""
     _common.set_threads(threads)
     out = Path(tempfile.mkdtemp(prefix="bench_ref_"))
-    rec = {"label": label, "threads": threads, "spacing_mm": case.domain.grid.spacing * 1e3,
+    rec = {"label": label, "threads": threads, "dedicated_cores": bool(case.run.dedicated_cores),
+           "spacing_mm": case.domain.grid.spacing * 1e3,
            "grading": case.domain.grid.grading, "mass_flow_g_min": case.powder.mass_flow * 6e4,
            "mode": case.coupling.mode, "load_average_start": os.getloadavg()}
     try:
@@ -196,6 +197,8 @@ def main():
     ap.add_argument("--fill", type=float, default=None, help="pre-fill [s] (grid: 4 ms, reference: 4 ms)")
     ap.add_argument("--window", type=float, default=None, help="window [s] (grid: 0.3 ms, reference: 0.5 ms)")
     ap.add_argument("--threads", type=int, default=None, help="grid: 1, reference: 2")
+    ap.add_argument("--dedicated-cores", action="store_true",
+                    help="run.dedicated_cores = true (multigrid fused across threads; the same results)")
     ap.add_argument("--out", default=None)
     args = ap.parse_args()
     fill = 4e-3 if args.fill is None else args.fill
@@ -223,6 +226,8 @@ def main():
         window = 5e-4 if args.window is None else args.window
         threads = 2 if args.threads is None else args.threads
         case = load_case(args.case)
+        if args.dedicated_cores:
+            case = case.model_copy(update={"run": case.run.model_copy(update={"dedicated_cores": True})})
         coarse = None
         if args.coarse_gas > 0:
             coarse, res["coarse_start"] = coarse_gas(case, args.coarse_spacing, args.coarse_gas, threads)

@@ -202,6 +202,11 @@ NB_MODULE(_cfd, m) {
       },
       nb::arg("n"), nb::arg("iters"), "7-point pressure-operator sweeps per second on n^3 cells.");
 
+  m.def(
+      "set_dedicated_cores", [](bool on) { powderstream::cfd::dedicated_cores() = on; }, nb::arg("on"),
+      "Process-wide: the run has its cores to itself, so the multigrid wavefront is fused on several "
+      "threads too (run.dedicated_cores; the same results either way).");
+  m.def("dedicated_cores", []() { return powderstream::cfd::dedicated_cores(); });
   // Poisson solver alone (tests of the multigrid-preconditioned CG).
   m.def(
       "poisson_test",

@@ -374,12 +374,13 @@ inline void residual_row(const float* __restrict x, const float* __restrict b,
 // a later step); the neighbours in y within the plane were finished at the previous step.
 // So the result is exactly that of the stages run one after the other over the whole level.
 // A periodic axis (ghost copies between stages): the stages run one after the other.
-// Fused only on one thread: with several threads the wavefront needs a barrier per plane, which
-// on a shared, oversubscribed machine costs a scheduler time slice whenever the partner thread
-// is descheduled; the stages then run one after the other (one barrier per stage, the same
-// arithmetic, hence the same bits).
+// Fused on one thread, and on several only with dedicated_cores(): with several threads the
+// wavefront needs a barrier per plane, which on a shared, oversubscribed machine costs a
+// scheduler time slice whenever the partner thread is descheduled; otherwise the stages run one
+// after the other (one barrier per stage, the same arithmetic, hence the same bits).
 inline bool fuse_planes(const Level& L) {
-  return !(L.per[0] || L.per[1] || L.per[2]) && (!big(L) || omp_get_max_threads() == 1);
+  return !(L.per[0] || L.per[1] || L.per[2]) &&
+         (!big(L) || omp_get_max_threads() == 1 || dedicated_cores());
 }
 
 template <class Stage>

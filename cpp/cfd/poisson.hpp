@@ -50,6 +50,17 @@ namespace powderstream::cfd {
 // decision depends only on the grid, so a run stays bitwise reproducible per thread count.
 constexpr long kOmpMinCells = 32768;
 
+// Whether the run has its cores to itself (process-wide, like the thread count; set from
+// run.dedicated_cores). Then the multigrid legs and the CG direction pass are fused into one
+// wavefront over the z-planes on several threads too (one barrier per plane; ~10 % faster two-
+// thread steps on a quiet machine). Off by default: on shared cores a barrier waits for a
+// descheduled partner thread for a time slice, thousands of times per step. The arithmetic is
+// the same either way, so are the results (bit for bit, tests/cfd/test_solver.py).
+inline bool& dedicated_cores() {
+  static bool on = false;
+  return on;
+}
+
 struct Level {
   int nx = 0, ny = 0, nz = 0;
   long sy = 0, sz = 0;

@@ -352,3 +352,23 @@ def test_graded_faces_growth_and_bounds():
 def test_bad_grid_faces():
     with pytest.raises(CaseError, match="grid.x_faces"):
         Grid(np.array([0.0, 1.0, 0.5]), np.linspace(0, 1, 3), np.linspace(0, 1, 3))
+
+
+def test_dedicated_cores_fused_wavefront_same_bits():
+    """run.dedicated_cores fuses the multigrid legs and the CG direction pass across two threads
+    (one barrier per plane, cpp/cfd/poisson.hpp); the arithmetic is that of the stage-by-stage
+    passes, so a 40^3 cavity (64 000 cells: above the threading threshold) gives the same bits
+    with it on and off, on two threads."""
+    out = []
+    _common.set_threads(2)
+    try:
+        for on in (False, True):
+            _cfd.set_dedicated_cores(on)
+            s = _cavity(40)
+            for _ in range(4):
+                s.step()
+            out.append((np.array(s.u), np.array(s.p)))
+    finally:
+        _cfd.set_dedicated_cores(False)
+        _common.set_threads(1)
+    assert np.array_equal(out[0][0], out[1][0]) and np.array_equal(out[0][1], out[1][1])

@@ -113,6 +113,13 @@ class RunSpec(Section):
 
     end_time: Q("s", display="ms", gt=0, le=3600, help="simulated time of the run") = "10 ms"
     threads: Int(ge=0, le=4096, help="OpenMP threads; 0 = all cores") = 0
+    dedicated_cores: bool = Field(
+        False,
+        description="the run has its cores to itself: the gas solver's multigrid passes are fused across "
+        "threads with a barrier per grid plane (~10 % faster two-thread steps); leave false when other "
+        "jobs share the cores (a descheduled thread then stalls every barrier); the results are the same "
+        "bits either way",
+    )
     backend: Literal["native", "yade-openfoam"] = Field(
         "native",
         description="engine: 'native' (the C++ core of this package) or 'yade-openfoam' "

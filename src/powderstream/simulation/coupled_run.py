@@ -186,6 +186,9 @@ class CoupledSimulation:
             raise CaseError("run.threads", self.threads, "accepted range: 0 <= value (0 = all cores)")
         if self.threads > 0:
             _common.set_threads(self.threads)
+        from .._core import _cfd
+
+        _cfd.set_dedicated_cores(bool(case.run.dedicated_cores))  # process-wide, like the threads
         self.show_progress = progress
         self.timers_setup = {}
         t = _time.perf_counter()
