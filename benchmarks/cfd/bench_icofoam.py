@@ -503,9 +503,11 @@ def write_md(result: dict, out: Path) -> None:
                   f"{100 * p['forces'] / t:.0f} %, state copies and the blow-up guard "
                   f"{100 * (p['copy_state'] + p['guard']) / t:.0f} %: vectorised single passes over memory, at the "
                   "bandwidth of the machine (vectorising them changed little).",
-                  "- Two threads share one memory bus: the multigrid wavefront is fused only on one thread (with two "
-                  "threads fusing measured the same on a quiet machine, and a barrier per plane costs a time slice "
-                  "whenever the partner thread is descheduled on a loaded one).",
+                  "- Two threads share one memory bus. By default the multigrid wavefront is fused only on one "
+                  "thread: a barrier per plane costs a time slice whenever the partner thread is descheduled on a "
+                  "shared machine. `run.dedicated_cores = true` (`_cfd.set_dedicated_cores`) fuses it on two "
+                  "threads too, ~10 % faster on a quiet machine, the same bits; the 2-thread rows here are "
+                  "without it.",
                   ""]
     if "command_parallel" in result:
         lines += [f"2-thread / 2-rank figures rerun with `{result['command_parallel']}` (1-min load at its end "
