@@ -48,6 +48,35 @@ HEADER = """FoamFile
 
 L, U_LID, DT, STEPS = 0.1, 1.0, 5e-4, 10
 NU = 0.01  # the peers' case (Re 10); --nu 1e-4 gives Re 1000, the convective regime of DED
+REL_TOL = 0.05  # relTol of the non-final corrector, icoFoam's (icofoam_system) and ours
+
+
+def icofoam_system(d: Path, end_time: str, dt: str, steps: int, time_precision: int, div_u: str) -> None:
+    """controlDict, fvSchemes and fvSolution of an icoFoam case in d/system: Euler, linear
+    gradients and Laplacian, `div_u` for div(phi,U); p by GAMG to 1e-6 with relTol 0.05 (pFinal
+    0), the rule of our REL_TOL; 2 PISO correctors; the fields written once, after `steps`."""
+    (d / "system/controlDict").write_text(HEADER.format(cls="dictionary", obj="controlDict") + f"""
+application icoFoam; startFrom startTime; startTime 0; stopAt endTime; endTime {end_time};
+deltaT {dt}; writeControl timeStep; writeInterval {steps}; purgeWrite 0; writeFormat ascii;
+writePrecision 12; writeCompression off; timeFormat general; timePrecision {time_precision}; runTimeModifiable false;
+""")
+    (d / "system/fvSchemes").write_text(HEADER.format(cls="dictionary", obj="fvSchemes") + f"""
+ddtSchemes {{ default Euler; }}
+gradSchemes {{ default Gauss linear; }}
+divSchemes {{ default none; div(phi,U) {div_u}; }}
+laplacianSchemes {{ default Gauss linear orthogonal; }}
+interpolationSchemes {{ default linear; }}
+snGradSchemes {{ default orthogonal; }}
+""")
+    (d / "system/fvSolution").write_text(HEADER.format(cls="dictionary", obj="fvSolution") + f"""
+solvers
+{{
+    p {{ solver GAMG; smoother GaussSeidel; tolerance 1e-06; relTol {REL_TOL:g}; }}
+    pFinal {{ $p; relTol 0; }}
+    U {{ solver smoothSolver; smoother symGaussSeidel; tolerance 1e-05; relTol 0; }}
+}}
+PISO {{ nCorrectors 2; nNonOrthogonalCorrectors 0; pRefCell 0; pRefValue 0; }}
+""")
 
 
 def foam_case(d: Path, n: int) -> None:
@@ -66,28 +95,7 @@ boundary
 );
 mergePatchPairs ();
 """)
-    (d / "system/controlDict").write_text(HEADER.format(cls="dictionary", obj="controlDict") + f"""
-application icoFoam; startFrom startTime; startTime 0; stopAt endTime; endTime {DT * STEPS:g};
-deltaT {DT:g}; writeControl timeStep; writeInterval {STEPS}; purgeWrite 0; writeFormat ascii;
-writePrecision 12; writeCompression off; timeFormat general; timePrecision 6; runTimeModifiable false;
-""")
-    (d / "system/fvSchemes").write_text(HEADER.format(cls="dictionary", obj="fvSchemes") + """
-ddtSchemes { default Euler; }
-gradSchemes { default Gauss linear; }
-divSchemes { default none; div(phi,U) Gauss linear; }
-laplacianSchemes { default Gauss linear orthogonal; }
-interpolationSchemes { default linear; }
-snGradSchemes { default orthogonal; }
-""")
-    (d / "system/fvSolution").write_text(HEADER.format(cls="dictionary", obj="fvSolution") + """
-solvers
-{
-    p { solver GAMG; smoother GaussSeidel; tolerance 1e-06; relTol 0.05; }
-    pFinal { $p; relTol 0; }
-    U { solver smoothSolver; smoother symGaussSeidel; tolerance 1e-05; relTol 0; }
-}
-PISO { nCorrectors 2; nNonOrthogonalCorrectors 0; pRefCell 0; pRefValue 0; }
-""")
+    icofoam_system(d, f"{DT * STEPS:g}", f"{DT:g}", STEPS, 6, "Gauss linear")
     (d / "constant/transportProperties").write_text(
         HEADER.format(cls="dictionary", obj="transportProperties") + f"\nnu {NU:g};\n"
     )
@@ -196,9 +204,6 @@ def timed_steps(s: FlowSolver, steps: int, dt: float | None, threads: int = 1) -
             "profile_s_per_step": prof}
 
 
-REL_TOL = 0.05  # icoFoam's relTol of the non-final corrector (the fvSolution above)
-
-
 def cavity_solver(n: int, rel_tol: float = REL_TOL) -> FlowSolver:
     g = Grid.uniform((0, 0, 0), (L, L, L), (n, n, n))
     return FlowSolver(g, NU, wall_velocity={"y+": (U_LID, 0.0, 0.0)}, max_timestep=DT, courant=1.0,
@@ -232,28 +237,7 @@ def nozzle_foam_case(work: Path, dt: float) -> tuple[Path, dict]:
     spec = t.foam
     report = build_mesh(spec, d, env=FOAM_ENV)
     (d / "constant/couplingProperties").unlink(missing_ok=True)
-    (d / "system/controlDict").write_text(HEADER.format(cls="dictionary", obj="controlDict") + f"""
-application icoFoam; startFrom startTime; startTime 0; stopAt endTime; endTime {NOZZLE_STEPS * dt!r};
-deltaT {dt!r}; writeControl timeStep; writeInterval {NOZZLE_STEPS}; purgeWrite 0; writeFormat ascii;
-writePrecision 12; writeCompression off; timeFormat general; timePrecision 12; runTimeModifiable false;
-""")
-    (d / "system/fvSchemes").write_text(HEADER.format(cls="dictionary", obj="fvSchemes") + """
-ddtSchemes { default Euler; }
-gradSchemes { default Gauss linear; }
-divSchemes { default none; div(phi,U) Gauss vanLeerV; }
-laplacianSchemes { default Gauss linear orthogonal; }
-interpolationSchemes { default linear; }
-snGradSchemes { default orthogonal; }
-""")
-    (d / "system/fvSolution").write_text(HEADER.format(cls="dictionary", obj="fvSolution") + """
-solvers
-{
-    p { solver GAMG; smoother GaussSeidel; tolerance 1e-06; relTol 0.05; }
-    pFinal { $p; relTol 0; }
-    U { solver smoothSolver; smoother symGaussSeidel; tolerance 1e-05; relTol 0; }
-}
-PISO { nCorrectors 2; nNonOrthogonalCorrectors 0; pRefCell 0; pRefValue 0; }
-""")
+    icofoam_system(d, repr(NOZZLE_STEPS * dt), repr(dt), NOZZLE_STEPS, 12, "Gauss vanLeerV")
     nx, ny, nz = spec.n_cells
     report["block_cells"] = nx * ny * nz
     return d, report

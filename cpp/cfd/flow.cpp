@@ -584,6 +584,23 @@ void Flow::hop_component() {
   }
 }
 
+template <class F>
+void Flow::for_free_side(int a, int side, F&& f) {
+  if (sides[2 * a + side] != static_cast<int>(Side::free)) return;
+  const int b1 = (a + 1) % 3, b2 = (a + 2) % 3;
+  const long sa = stride(a);
+#pragma omp parallel for schedule(static) if (parallel())
+  for (int q = 0; q < n(b2); ++q)
+    for (int r = 0; r < n(b1); ++r) {
+      int I[3];
+      I[b1] = r;
+      I[b2] = q;
+      I[a] = side == 0 ? 0 : n(a) - 1;
+      const long cell = g.index(I[0], I[1], I[2]);
+      f(static_cast<const int*>(I), cell, side == 0 ? cell : cell + sa, side == 0 ? cell - sa : cell + sa);
+    }
+}
+
 // U~ = (u^n/dt + f + nu (off-diagonal viscous part) - div(u u)) / a_P on the solved faces;
 // fixed faces keep their value. The inner loop over x is written without branches (flags and
 // upwind choices as selects, the face flags widened to 64-bit per row) so that it vectorises;
@@ -622,21 +639,12 @@ void Flow::hop(double dt) {
         }
     }
     // Free-boundary normal faces: zero-gradient U~ (copy of the neighbouring face).
-    for (int side = 0; side < 2; ++side) {
-      if (sides[2 * c + side] != static_cast<int>(Side::free)) continue;
-#pragma omp parallel for schedule(static) if (parallel())
-      for (int q = 0; q < n(b2); ++q)
-        for (int r = 0; r < n(b1); ++r) {
-          int I[3];
-          I[b1] = r;
-          I[b2] = q;
-          I[c] = side == 0 ? 0 : nc;
-          const long P = g.index(I[0], I[1], I[2]);
-          if (!(fl[P] & kFreeBC)) continue;
-          const long Q = side == 0 ? P + sc : P - sc;
-          O[P] = nc > 1 ? O[Q] : U[P];
-        }
-    }
+    for (int side = 0; side < 2; ++side)
+      for_free_side(c, side, [&](const int*, long, long P, long) {
+        if (!(fl[P] & kFreeBC)) return;
+        const long Q = side == 0 ? P + sc : P - sc;
+        O[P] = nc > 1 ? O[Q] : U[P];
+      });
   }
 }
 
@@ -644,34 +652,22 @@ void Flow::hop(double dt) {
 // inflow, decided from the face velocity at the start of the step. Stored in the ghost slot.
 void Flow::free_bc_pressure() {
   for (int a = 0; a < 3; ++a) {
-    const int b1 = (a + 1) % 3, b2 = (a + 2) % 3;
-    for (int side = 0; side < 2; ++side) {
-      if (sides[2 * a + side] != static_cast<int>(Side::free)) continue;
-      const double* Ua = old[a].data();
-#pragma omp parallel for schedule(static) if (parallel())
-      for (int q = 0; q < n(b2); ++q)
-        for (int r = 0; r < n(b1); ++r) {
-          int I[3];
-          I[b1] = r;
-          I[b2] = q;
-          I[a] = side == 0 ? 0 : n(a) - 1;
-          const long cell = g.index(I[0], I[1], I[2]);
-          const long ghost = side == 0 ? cell - stride(a) : cell + stride(a);
-          const long face = side == 0 ? cell : cell + stride(a);
-          const double un = side == 0 ? -Ua[face] : Ua[face];  // outward normal velocity
-          const double p0 = prm.p0[2 * a + side];
-          double pv = p0;
-          if (un < 0.0) {
-            double q2 = 0.0;
-            for (int c = 0; c < 3; ++c) {
-              const double uc = 0.5 * (old[c][cell] + old[c][cell + stride(c)]);
-              q2 += uc * uc;
-            }
-            pv = p0 - 0.5 * q2;
+    const double* Ua = old[a].data();
+    for (int side = 0; side < 2; ++side)
+      for_free_side(a, side, [&](const int*, long cell, long face, long ghost) {
+        const double un = side == 0 ? -Ua[face] : Ua[face];  // outward normal velocity
+        const double p0 = prm.p0[2 * a + side];
+        double pv = p0;
+        if (un < 0.0) {
+          double q2 = 0.0;
+          for (int c = 0; c < 3; ++c) {
+            const double uc = 0.5 * (old[c][cell] + old[c][cell + stride(c)]);
+            q2 += uc * uc;
           }
-          pb[ghost] = pv;
+          pv = p0 - 0.5 * q2;
         }
-    }
+        pb[ghost] = pv;
+      });
   }
 }
 
@@ -715,24 +711,13 @@ double Flow::assemble_rhs(double dt) {
   // Dirichlet contributions of the free-boundary faces: c_b * (dt p_b).
   for (int a = 0; a < 3; ++a) {
     const int b1 = (a + 1) % 3, b2 = (a + 2) % 3;
-    for (int side = 0; side < 2; ++side) {
-      if (sides[2 * a + side] != static_cast<int>(Side::free)) continue;
-      const std::uint8_t* fl = flag[a].data();
-#pragma omp parallel for schedule(static) if (parallel())
-      for (int q = 0; q < n(b2); ++q)
-        for (int r = 0; r < n(b1); ++r) {
-          int I[3];
-          I[b1] = r;
-          I[b2] = q;
-          I[a] = side == 0 ? 0 : n(a) - 1;
-          const long cell = g.index(I[0], I[1], I[2]);
-          const long face = side == 0 ? cell : cell + stride(a);
-          if (!(fl[face] & kFreeBC)) continue;
-          const long ghost = side == 0 ? cell - stride(a) : cell + stride(a);
-          const double area = h[b1][I[b1] + 1] * h[b2][I[b2] + 1];
-          b[cell] += 2.0 * area * ih[a][I[a] + 1] * iap[a][face] * pb[ghost];
-        }
-    }
+    const std::uint8_t* fl = flag[a].data();
+    for (int side = 0; side < 2; ++side)
+      for_free_side(a, side, [&](const int* I, long cell, long face, long ghost) {
+        if (!(fl[face] & kFreeBC)) return;
+        const double area = h[b1][I[b1] + 1] * h[b2][I[b2] + 1];
+        b[cell] += 2.0 * area * ih[a][I[a] + 1] * iap[a][face] * pb[ghost];
+      });
   }
   return 1e-3 * std::sqrt(fs);
 }

@@ -181,6 +181,12 @@ class Flow {
   template <int C, bool LIM>
   void hop_component();
   void free_bc_pressure();
+  // f(I, cell, face, ghost) for every boundary cell of the free side (axis a, side 0 = low,
+  // 1 = high), in parallel over its rows: I the cell's (i, j, k), cell and ghost the padded
+  // indices of the cell and of the ghost beyond the side, face that of the boundary face (in the
+  // layout of component a). Defined in flow.cpp.
+  template <class F>
+  void for_free_side(int a, int side, F&& f);
   double assemble_rhs(double dt);  // returns the residual-normalisation floor
   void correct(const std::vector<double>& ph);
   int n(int a) const { return a == 0 ? g.nx : (a == 1 ? g.ny : g.nz); }
