@@ -329,6 +329,16 @@ def profile_table(title: str, r: dict) -> list[str]:
     return lines
 
 
+def cavity_two(n: int, work: Path) -> tuple[str, dict]:
+    """Cavity n^3 at the current NU: two threads (ours) against two ranks (icoFoam), wall time."""
+    load = os.getloadavg()[0]
+    foam = run_icofoam(n, work, ranks=2)
+    ours = run_ours(n, threads=2)
+    key = f"{n}^3, nu={NU:g} (Re {U_LID * L / NU:g})"
+    return key, {"icofoam": foam, "ours": ours, "load_1min": load,
+                 "speedup": ours["cell_steps_per_s"] / foam["cell_steps_per_s"]}
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--sizes", type=int, nargs="+", default=[64, 100])
@@ -349,13 +359,7 @@ def main() -> None:
                                       + " ".join(sys.argv[1:]))
         try:
             NU = args.nu[-1]
-            n = max(args.sizes)
-            load = os.getloadavg()[0]
-            foam = run_icofoam(n, work, ranks=2)
-            ours = run_ours(n, threads=2)
-            key = f"{n}^3, nu={NU:g} (Re {U_LID * L / NU:g})"
-            result["cavity_2"] = {key: {"icofoam": foam, "ours": ours, "load_1min": load,
-                                        "speedup": ours["cell_steps_per_s"] / foam["cell_steps_per_s"]}}
+            result["cavity_2"] = dict([cavity_two(max(args.sizes), work)])
             if not args.no_nozzle:
                 result["machine_load_1min_nozzle_2"] = os.getloadavg()[0]
                 z = run_nozzle(work, (2,))
@@ -388,14 +392,9 @@ def main() -> None:
                 print(key, json.dumps({k: v for k, v in result["cavity"][key].items() if k != "ours"}), flush=True)
         if not args.no_parallel:
             NU = args.nu[-1]
-            n = max(args.sizes)
-            load = os.getloadavg()[0]
-            foam = run_icofoam(n, work, ranks=2)
-            ours = run_ours(n, threads=2)
-            key = f"{n}^3, nu={NU:g} (Re {U_LID * L / NU:g})"
-            result["cavity_2"][key] = {"icofoam": foam, "ours": ours, "load_1min": load,
-                                       "speedup": ours["cell_steps_per_s"] / foam["cell_steps_per_s"]}
-            print("2 threads/ranks", key, result["cavity_2"][key]["speedup"], flush=True)
+            key, r = cavity_two(max(args.sizes), work)
+            result["cavity_2"][key] = r
+            print("2 threads/ranks", key, r["speedup"], flush=True)
         result["stencil"] = stencil_roofline(work)
         print(json.dumps(result["stencil"]), flush=True)
         if not args.no_nozzle:

@@ -585,20 +585,26 @@ void Flow::hop_component() {
 }
 
 template <class F>
-void Flow::for_free_side(int a, int side, F&& f) {
-  if (sides[2 * a + side] != static_cast<int>(Side::free)) return;
+void Flow::for_plane(int a, int ia, F&& f) {
   const int b1 = (a + 1) % 3, b2 = (a + 2) % 3;
-  const long sa = stride(a);
 #pragma omp parallel for schedule(static) if (parallel())
   for (int q = 0; q < n(b2); ++q)
     for (int r = 0; r < n(b1); ++r) {
       int I[3];
       I[b1] = r;
       I[b2] = q;
-      I[a] = side == 0 ? 0 : n(a) - 1;
-      const long cell = g.index(I[0], I[1], I[2]);
-      f(static_cast<const int*>(I), cell, side == 0 ? cell : cell + sa, side == 0 ? cell - sa : cell + sa);
+      I[a] = ia;
+      f(static_cast<const int*>(I), static_cast<long>(g.index(I[0], I[1], I[2])));
     }
+}
+
+template <class F>
+void Flow::for_free_side(int a, int side, F&& f) {
+  if (sides[2 * a + side] != static_cast<int>(Side::free)) return;
+  const long sa = stride(a);
+  for_plane(a, side == 0 ? 0 : n(a) - 1, [&](const int* I, long cell) {
+    f(I, cell, side == 0 ? cell : cell + sa, side == 0 ? cell - sa : cell + sa);
+  });
 }
 
 // U~ = (u^n/dt + f + nu (off-diagonal viscous part) - div(u u)) / a_P on the solved faces;
@@ -624,20 +630,9 @@ void Flow::hop(double dt) {
     double* O = til[c].data();
     const std::uint8_t* fl = flag[c].data();
     const int nc = n(c);
-    const int b1 = (c + 1) % 3, b2 = (c + 2) % 3;
     // Periodic duplicate faces (face n = face 0): the divergence of the last cell uses them.
-    if (sides[2 * c] == static_cast<int>(Side::periodic)) {
-#pragma omp parallel for schedule(static) if (parallel())
-      for (int q = 0; q < n(b2); ++q)
-        for (int r = 0; r < n(b1); ++r) {
-          int I[3];
-          I[b1] = r;
-          I[b2] = q;
-          I[c] = nc;
-          const long P = g.index(I[0], I[1], I[2]);
-          O[P] = O[P - static_cast<long>(nc) * sc];
-        }
-    }
+    if (sides[2 * c] == static_cast<int>(Side::periodic))
+      for_plane(c, nc, [&](const int*, long P) { O[P] = O[P - static_cast<long>(nc) * sc]; });
     // Free-boundary normal faces: zero-gradient U~ (copy of the neighbouring face).
     for (int side = 0; side < 2; ++side)
       for_free_side(c, side, [&](const int*, long, long P, long) {

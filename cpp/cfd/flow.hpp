@@ -187,6 +187,10 @@ class Flow {
   // layout of component a). Defined in flow.cpp.
   template <class F>
   void for_free_side(int a, int side, F&& f);
+  // f(I, P) for every index of the plane I[a] = ia (the other two axes over their cells), in
+  // parallel over its rows; P the padded index of I. Defined in flow.cpp.
+  template <class F>
+  void for_plane(int a, int ia, F&& f);
   double assemble_rhs(double dt);  // returns the residual-normalisation floor
   void correct(const std::vector<double>& ph);
   int n(int a) const { return a == 0 ? g.nx : (a == 1 ? g.ny : g.nz); }

@@ -478,6 +478,25 @@ struct AxisBlock {
   alignas(64) double cd1[kBlock];
 };
 
+// The centre-lattice stencil of particle b of a block from its lower node i0 (-1..n-1), weight
+// tc of the upper node and node spacing inverse invc: the ghost nodes resolved to interior
+// indices with their factors folded into the weights (wall mirror -1), as resolve_centre.
+template <bool grad>
+inline void store_centre(AxisBlock& B, std::size_t b, int i0, double tc, double invc, int n,
+                         int lo_idx, int hi_idx, double lo_g, double hi_g) {
+  const int i1 = i0 + 1;
+  const bool below = i0 < 0, above = i1 >= n;
+  const double g0 = below ? lo_g : 1.0, g1 = above ? hi_g : 1.0;
+  B.ci0[b] = below ? lo_idx : i0;
+  B.ci1[b] = above ? hi_idx : i1;
+  B.cw0[b] = g0 * (1.0 - tc);
+  B.cw1[b] = g1 * tc;
+  if constexpr (grad) {  // derivative weights: only for the gradient
+    B.cd0[b] = -g0 * invc;
+    B.cd1[b] = g1 * invc;
+  }
+}
+
 // Stencils of axis `a` for nb particles at pos (stride 3): the face lattice (nodes c, c + 1 of
 // the host cell c) and the centre lattice (same arithmetic as centre_stencil / resolve_centre,
 // which the deposit uses), in selects. `exact`: the table needs
@@ -518,17 +537,7 @@ inline void axis_block_t(const AxisLocator& A, const double* pos, std::size_t nb
     double invc = inv_cd[i0 + 1];
     double tc = (x - xc[i0 + 1]) * invc;
     clamp_unit(tc, invc);
-    const int i1 = i0 + 1;
-    const bool below = i0 < 0, above = i1 >= n;
-    const double g0 = below ? lo_g : 1.0, g1 = above ? hi_g : 1.0;
-    B.ci0[b] = below ? lo_idx : i0;
-    B.ci1[b] = above ? hi_idx : i1;
-    B.cw0[b] = g0 * (1.0 - tc);
-    B.cw1[b] = g1 * tc;
-    if constexpr (grad) {  // derivative weights: only for the gradient
-      B.cd0[b] = -g0 * invc;
-      B.cd1[b] = g1 * invc;
-    }
+    store_centre<grad>(B, b, i0, tc, invc, n, lo_idx, hi_idx, lo_g, hi_g);
   }
 }
 
@@ -571,17 +580,7 @@ inline void axis_block_uniform(const AxisLocator& A, const double* pos, std::siz
     tc = tc < 0.0 ? 0.0 : tc;
     tc = tc > 1.0 ? 1.0 : tc;
     const double invc = (sc < -1.0) | (sc > sn) ? 0.0 : ih;
-    const int i1 = i0 + 1;
-    const bool below = i0 < 0, above = i1 >= n;
-    const double g0 = below ? lo_g : 1.0, g1 = above ? hi_g : 1.0;
-    B.ci0[b] = below ? lo_idx : i0;
-    B.ci1[b] = above ? hi_idx : i1;
-    B.cw0[b] = g0 * (1.0 - tc);
-    B.cw1[b] = g1 * tc;
-    if constexpr (grad) {  // derivative weights: only for the gradient
-      B.cd0[b] = -g0 * invc;
-      B.cd1[b] = g1 * invc;
-    }
+    store_centre<grad>(B, b, i0, tc, invc, n, lo_idx, hi_idx, lo_g, hi_g);
   }
 }
 
