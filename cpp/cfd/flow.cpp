@@ -744,8 +744,8 @@ void Flow::correct(const std::vector<double>& ph_in) {
           x[gl] = x[cl];
           x[gh] = x[c0];
         } else {
-          x[gl] = sides[2 * a] == static_cast<int>(Side::free) ? 2.0 * phib_[gl] - x[c0] : x[c0];
-          x[gh] = sides[2 * a + 1] == static_cast<int>(Side::free) ? 2.0 * phib_[gh] - x[cl] : x[cl];
+          x[gl] = sides[2 * a] == static_cast<int>(Side::free) ? 2.0 * pb[gl] - x[c0] : x[c0];
+          x[gh] = sides[2 * a + 1] == static_cast<int>(Side::free) ? 2.0 * pb[gh] - x[cl] : x[cl];
         }
       }
   }
@@ -857,8 +857,6 @@ StepInfo Flow::step(double dt_in) {
   times.copy_state += cpu_now() - tp;
   tp = cpu_now();
   free_bc_pressure();
-  if (phib_.size() != pb.size()) phib_.resize(pb.size());
-  copy_parallel(phib_, pb);
   set_current_dt(dt);
   times.boundary += cpu_now() - tp;
   tp = cpu_now();

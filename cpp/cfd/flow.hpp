@@ -168,7 +168,6 @@ class Flow {
 
  private:
   std::vector<double> h[3], ih[3], id[3], tw[3];  // per axis, index i+1 (i = -1..n)
-  std::vector<double> phib_;  // p_b in the ghost slots of free boundaries
   std::vector<double> iap[3];  // 1 / a_P of each face [s]
   double coef_dt_ = -1.0;      // dt of the current a_P and pressure coefficients
   void build_ap(double dt);
