@@ -10,6 +10,16 @@
 #include <cstring>
 #include <sstream>
 
+// Loops that select between double values by a one-byte face flag: GCC 12 vectorises them only
+// with 512-bit vectors ("no vectype" at its default width of 256 bits on AVX-512 CPUs, checked
+// with -fopt-info-vec); scalar, they were ~10 % of a step. The attribute changes the vector
+// width of these functions, not their arithmetic (lane-wise, no reductions reordered).
+#if defined(__AVX512F__)
+#define POWDERSTREAM_FLAG_SELECT_SIMD __attribute__((target("prefer-vector-width=512")))
+#else
+#define POWDERSTREAM_FLAG_SELECT_SIMD
+#endif
+
 namespace powderstream::cfd {
 
 namespace {
@@ -333,7 +343,7 @@ void Flow::fill_ghosts(std::vector<double>* v) {
   }
 }
 
-void Flow::face_forces(double dt) {
+POWDERSTREAM_FLAG_SELECT_SIMD void Flow::face_forces(double dt) {
   const double* F = force.data();
   const long cell_sy = g.nx, cell_sz = static_cast<long>(g.nx) * g.ny;
   for (int c = 0; c < 3; ++c) {
@@ -374,24 +384,30 @@ void Flow::face_forces(double dt) {
         for (int i = i1; i < mx; ++i) face(i, j, k);
         const long P0 = g.index(0, j, k);
         const long C0 = (static_cast<long>(k) * g.ny + j) * g.nx;
-        const double* __restrict Fc = F + c;
+        // Everything the loop reads through a local (restrict) pointer or value: the shared
+        // variables of the parallel region would be reloaded in the loop (a store through Bp
+        // might alias them), and GCC would not vectorise it.
+        const double* __restrict FR = F + 3 * C0 + c;           // force of the row's cells
+        const double* __restrict FL = F + 3 * (C0 - cs) + c;    // of the cells behind (along c)
         double* __restrict Bp = B + P0;
         const double* __restrict Up = U + P0;
         const std::uint8_t* __restrict fp = fl + P0;
+        const double dtl = dt;
         if (c == 0) {
+          const double* __restrict hx = hc;
 #pragma omp simd
           for (int i = i0; i < i1; ++i) {
-            const double hl = hc[i - 1], hr = hc[i];
-            const double fc = (Fc[3 * (C0 + i - 1)] * hl + Fc[3 * (C0 + i)] * hr) / (hl + hr);
-            const double b0 = Up[i] / dt;
+            const double hl = hx[i - 1], hr = hx[i];
+            const double fc = (FL[3 * i] * hl + FR[3 * i] * hr) / (hl + hr);
+            const double b0 = Up[i] / dtl;
             Bp[i] = (fp[i] & kNotSolved) ? b0 : b0 + fc;
           }
         } else {
           const double hl = hc[fr - 1], hr = hc[fr];
 #pragma omp simd
           for (int i = i0; i < i1; ++i) {
-            const double fc = (Fc[3 * (C0 + i - cs)] * hl + Fc[3 * (C0 + i)] * hr) / (hl + hr);
-            const double b0 = Up[i] / dt;
+            const double fc = (FL[3 * i] * hl + FR[3 * i] * hr) / (hl + hr);
+            const double b0 = Up[i] / dtl;
             Bp[i] = (fp[i] & kNotSolved) ? b0 : b0 + fc;
           }
         }
@@ -666,7 +682,7 @@ void Flow::free_bc_pressure() {
   }
 }
 
-double Flow::assemble_rhs(double dt) {
+POWDERSTREAM_FLAG_SELECT_SIMD double Flow::assemble_rhs(double dt) {
   const double *U = til[0].data(), *V = til[1].data(), *W = til[2].data();
   const double *hx = h[0].data() + 1, *hy = h[1].data() + 1, *hz = h[2].data() + 1;
   double* b = rhs.data();
@@ -684,20 +700,29 @@ double Flow::assemble_rhs(double dt) {
     for (long r = rows * t / tn; r < rows * (t + 1) / tn; ++r) {
       const int j = static_cast<int>(r % g.ny), k = static_cast<int>(r / g.ny);
       const long P0 = g.index(0, j, k);
-      const double ax = hy[j] * hz[k];
-      for (int i = 0; i < g.nx; ++i) {
-        const long P = P0 + i;
-        if (so[P]) {
-          b[P] = 0.0;
-          continue;
-        }
-        const double ay = hx[i] * hz[k], az = hx[i] * hy[j];
-        b[P] = -((U[P + 1] - U[P]) * ax + (V[P + sy] - V[P]) * ay + (W[P + sz] - W[P]) * az);
-        const double F = (std::fabs(U[P + 1]) + std::fabs(U[P])) * ax +
-                         (std::fabs(V[P + sy]) + std::fabs(V[P])) * ay +
-                         (std::fabs(W[P + sz]) + std::fabs(W[P])) * az;
-        acc += F * F;
+      const double ax = hy[j] * hz[k], hzk = hz[k], hyj = hy[j];
+      // row pointers (vectorises; see Flow::correct) and selects for the solid cells; the
+      // floor's sum runs per row, then over the rows in order
+      const double *__restrict Ur = U + P0, *__restrict Vr = V + P0, *__restrict Wr = W + P0;
+      const double *__restrict Vn = V + P0 + sy, *__restrict Wn = W + P0 + sz;
+      const double* __restrict hxr = hx;
+      const std::uint8_t* __restrict sr = so + P0;
+      double* __restrict br = b + P0;
+      const int nx = g.nx;
+      double row = 0.0;
+#pragma omp simd reduction(+ : row)
+      for (int i = 0; i < nx; ++i) {
+        const double ay = hxr[i] * hzk, az = hxr[i] * hyj;
+        const double bv =
+            -((Ur[i + 1] - Ur[i]) * ax + (Vn[i] - Vr[i]) * ay + (Wn[i] - Wr[i]) * az);
+        const double F = (std::fabs(Ur[i + 1]) + std::fabs(Ur[i])) * ax +
+                         (std::fabs(Vn[i]) + std::fabs(Vr[i])) * ay +
+                         (std::fabs(Wn[i]) + std::fabs(Wr[i])) * az;
+        const bool s = sr[i] != 0;
+        br[i] = s ? 0.0 : bv;
+        row += s ? 0.0 : F * F;
       }
+      acc += row;
     }
     part[t] = acc;
   }
@@ -719,7 +744,7 @@ double Flow::assemble_rhs(double dt) {
 
 // u = U~ - grad(p) / a_P on solved and free-boundary faces; p ghosts: periodic copies and, on
 // free boundaries, 2 p_b - p_P so that the two-point gradient is (p_b - p_P)/(h/2).
-void Flow::correct(const std::vector<double>& ph_in) {
+POWDERSTREAM_FLAG_SELECT_SIMD void Flow::correct(const std::vector<double>& ph_in) {
   std::vector<double>& ph = const_cast<std::vector<double>&>(ph_in);
   double* x = ph.data();
   for (int a = 0; a < 3; ++a) {
@@ -762,21 +787,28 @@ void Flow::correct(const std::vector<double>& ph_in) {
       for (int j = 0; j < my; ++j) {
         const long P0 = g.index(0, j, k);
         const int jk[3] = {0, j, k};
-        // fixed faces and periodic duplicates keep U~ (a select: the loop vectorises)
+        // fixed faces and periodic duplicates keep U~ (a select: the loop vectorises). Row
+        // pointers declared here: the shared pointers of the parallel region would be reloaded
+        // in the loop (a store through U might alias them) and GCC would not vectorise it.
+        const double* __restrict Tr = T + P0;
+        const double* __restrict xr = x + P0;
+        const double* __restrict xw = x + P0 - sc;
+        const double* __restrict ir = IA + P0;
+        const std::uint8_t* __restrict fr = fl + P0;
+        double* __restrict Ur = U + P0;
         if (c == 0) {
+          const double* __restrict dr = idc;
 #pragma omp simd
           for (int i = 0; i < mx; ++i) {
-            const long P = P0 + i;
-            const double v = T[P] - (x[P] - x[P - sc]) * idc[i] * IA[P];
-            U[P] = (fl[P] & (kFixed | kDup)) ? T[P] : v;
+            const double v = Tr[i] - (xr[i] - xw[i]) * dr[i] * ir[i];
+            Ur[i] = (fr[i] & (kFixed | kDup)) ? Tr[i] : v;
           }
         } else {
           const double idr = idc[jk[c]];
 #pragma omp simd
           for (int i = 0; i < mx; ++i) {
-            const long P = P0 + i;
-            const double v = T[P] - (x[P] - x[P - sc]) * idr * IA[P];
-            U[P] = (fl[P] & (kFixed | kDup)) ? T[P] : v;
+            const double v = Tr[i] - (xr[i] - xw[i]) * idr * ir[i];
+            Ur[i] = (fr[i] & (kFixed | kDup)) ? Tr[i] : v;
           }
         }
       }

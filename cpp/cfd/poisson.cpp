@@ -673,23 +673,20 @@ SolveStats Poisson::solve(std::vector<double>& x, std::vector<double>& b, double
                           int max_iter, double scale, double rel_tol) {
   SolveStats st;
   Level& L = lv_[0];
+  ++times.solves;
+  // Start in two passes over memory (the start is ~a third of the vector work of a solve of 2-3
+  // iterations): (1) r = b - A x with the sums of b, b^2, r and r^2 over the fluid cells; (2) the
+  // projection of r onto zero mean (singular operator), r^2 of the projected r, and the V-cycle
+  // input r / s. b itself is not modified: A has zero column sums on the fluid cells when it is
+  // singular, so the mean of r is that of b, and projecting r is projecting b (||b_p||^2 =
+  // sum b^2 - n mean_b^2, only the normalisation of the stopping rule). The input scale s is
+  // sqrt(sum r^2) of pass 1, an upper bound of ||r_p|| (no overflow in single precision; the
+  // V-cycle is linear, its output is scaled back by s).
+  double t0 = now();
+  fill_periodic(0, x);
+  const bool sing = singular_ && nfluid_ > 0;
   const long sy = L.sy, sz = L.sz;
   const int nx = L.nx;
-  ++times.solves;
-  double tv = now();
-  project(b);
-  const double bnorm = std::max(std::sqrt(dot(b, b, 0)), scale);
-  if (bnorm == 0.0) {
-    std::fill(x.begin(), x.end(), 0.0);
-    st.converged = true;
-    times.cg_vector += now() - tv;
-    return st;
-  }
-  times.cg_vector += now() - tv;
-  double t0 = now();
-  apply(0, x, cg_q_);
-  times.cg_apply += now() - t0;
-  tv = now();
   const double* pb = b.data();
   double* pq = cg_q_.data();
   double* pr = cg_r_.data();
@@ -698,14 +695,73 @@ SolveStats Poisson::solve(std::vector<double>& x, std::vector<double>& b, double
   float* fb = L.b.data();
   const float* fx = L.x.data();
   const float* fm = fmask_.data();
-#pragma omp parallel for collapse(2) schedule(static) if (big(L))
-  for (int k = 0; k < L.nz; ++k)
-    for (int j = 0; j < L.ny; ++j) {
-      const long P0 = L.index(0, j, k);
-      for (int i = 0; i < nx; ++i) pr[P0 + i] = pb[P0 + i] - pq[P0 + i];
+  const double *__restrict cx = L.cx.data(), *__restrict cy = L.cy.data(),
+               *__restrict cz = L.cz.data(), *__restrict dg = L.diag.data();
+  // Row pointers indexed by i, not P0 + i: with the long index GCC vectorises the loop with
+  // gathers (the same arithmetic, several times slower).
+  const auto s1 = reduce_rows_n<4>(L, [&](int j, int k, std::array<double, 4>& a) {
+    const long P0 = L.index(0, j, k);
+    const double* __restrict xv = px + P0;
+    const double* __restrict bw = pb + P0;
+    const float* __restrict mm = fm + P0;
+    const double *__restrict xs = xv - sy, *__restrict xn = xv + sy, *__restrict xb = xv - sz,
+                 *__restrict xt = xv + sz;
+    const double *__restrict ax_ = cx + P0, *__restrict ay_ = cy + P0, *__restrict az_ = cz + P0,
+                 *__restrict ad_ = dg + P0, *__restrict ayn = cy + P0 + sy,
+                 *__restrict azt = cz + P0 + sz;
+    double* __restrict rv = pr + P0;
+    double bb = 0.0, rr = 0.0, mb = 0.0, mr = 0.0;
+#pragma omp simd reduction(+ : bb, rr, mb, mr)
+    for (int i = 0; i < nx; ++i) {
+      const double ax = ad_[i] * xv[i] - (ax_[i] * xv[i - 1] + ax_[i + 1] * xv[i + 1] +
+                                          ay_[i] * xs[i] + ayn[i] * xn[i] + az_[i] * xb[i] +
+                                          azt[i] * xt[i]);
+      const double bv = bw[i];
+      const double r = bv - ax;
+      rv[i] = r;
+      const double m = mm[i];
+      bb += bv * bv;
+      rr += r * r;
+      mb += m * bv;
+      mr += m * r;
     }
-  project(cg_r_);
-  double rn = std::sqrt(dot(cg_r_, cg_r_, 0));
+    a[0] += bb;
+    a[1] += rr;
+    a[2] += mb;
+    a[3] += mr;
+  });
+  times.cg_apply += now() - t0;
+  double tv = now();
+  const double nf = static_cast<double>(nfluid_);
+  const double mean_b = sing ? s1[2] / nf : 0.0;
+  const double bnorm = std::max(std::sqrt(std::max(0.0, s1[0] - nf * mean_b * mean_b)), scale);
+  if (bnorm == 0.0) {
+    std::fill(x.begin(), x.end(), 0.0);
+    st.converged = true;
+    times.cg_vector += now() - tv;
+    return st;
+  }
+  const double mean_r = sing ? s1[3] / nf : 0.0;
+  const double in_scale = std::sqrt(s1[1]);
+  double rn = 0.0;
+  if (in_scale > 0.0) {
+    const double inv = 1.0 / in_scale;
+    rn = std::sqrt(reduce_rows(L, [&](int j, int k) {
+      const long P0 = L.index(0, j, k);
+      double* __restrict rv = pr + P0;
+      float* __restrict ff = fb + P0;
+      const float* __restrict mm = fm + P0;
+      double s = 0.0;
+#pragma omp simd reduction(+ : s)
+      for (int i = 0; i < nx; ++i) {
+        const double r = rv[i] - mm[i] * mean_r;
+        rv[i] = r;
+        ff[i] = static_cast<float>(r * inv);
+        s += r * r;
+      }
+      return s;
+    }));
+  }
   st.initial_residual = rn / bnorm;
   st.final_residual = st.initial_residual;
   // the absolute target, or rel_tol of the initial residual where that is reached first
@@ -715,22 +771,10 @@ SolveStats Poisson::solve(std::vector<double>& x, std::vector<double>& b, double
     times.cg_vector += now() - tv;
     return st;
   }
-  // The V-cycle input is r / rn_in (single precision, no under- or overflow); its output is
-  // scaled back by rn_in (the V-cycle is linear).
-  double rn_in = rn;
-  {
-    const double inv = 1.0 / rn_in;
-#pragma omp parallel for collapse(2) schedule(static) if (big(L))
-    for (int k = 0; k < L.nz; ++k)
-      for (int j = 0; j < L.ny; ++j) {
-        const long P0 = L.index(0, j, k);
-        for (int i = 0; i < nx; ++i) fb[P0 + i] = static_cast<float>(pr[P0 + i] * inv);
-      }
-  }
+  double rn_in = in_scale;
   times.cg_vector += now() - tv;
   // z = M r; the projection onto zero mean (singular operator) is folded into the
   // reductions: z_p = z - m 1_fluid, r.z_p = r.z - m sum(r), q.z_p = q.z - m sum(q).
-  const bool sing = singular_ && nfluid_ > 0;
   auto precondition = [&](double& rz, double& qz, double& mean) {
     const double t1 = now();
     vcycle(0);
@@ -740,26 +784,28 @@ SolveStats Poisson::solve(std::vector<double>& x, std::vector<double>& b, double
     const double sc = rn_in;
     const auto s = reduce_rows_n<5>(L, [&](int j, int k, std::array<double, 5>& a) {
       const long P0 = L.index(0, j, k);
+      const float* __restrict zz = fx + P0;
+      const float* __restrict mm = fm + P0;
+      const double* __restrict rr = pr + P0;
+      const double* __restrict qq = pq + P0;
       double a0 = 0.0, a1 = 0.0, a2 = 0.0, a3 = 0.0, a4 = 0.0;
       if (sing) {
 #pragma omp simd reduction(+ : a0, a1, a2, a3, a4)
         for (int i = 0; i < nx; ++i) {
-          const long P = P0 + i;
-          const double z = static_cast<double>(fx[P]) * sc;
-          const double m = fm[P];
-          a0 += pr[P] * z;
-          a1 += pq[P] * z;
+          const double z = static_cast<double>(zz[i]) * sc;
+          const double m = mm[i];
+          a0 += rr[i] * z;
+          a1 += qq[i] * z;
           a2 += m * z;
-          a3 += m * pr[P];
-          a4 += m * pq[P];
+          a3 += m * rr[i];
+          a4 += m * qq[i];
         }
       } else {
 #pragma omp simd reduction(+ : a0, a1)
         for (int i = 0; i < nx; ++i) {
-          const long P = P0 + i;
-          const double z = static_cast<double>(fx[P]) * sc;
-          a0 += pr[P] * z;
-          a1 += pq[P] * z;
+          const double z = static_cast<double>(zz[i]) * sc;
+          a0 += rr[i] * z;
+          a1 += qq[i] * z;
         }
       }
       a[0] += a0;
@@ -778,8 +824,6 @@ SolveStats Poisson::solve(std::vector<double>& x, std::vector<double>& b, double
   // (summed per thread over its rows in plane order: reproducible for a thread count).
   // With a periodic axis (ghost copies of d between the two), or on several threads (see
   // fuse_planes), the two stages run one after the other.
-  const double *__restrict cx = L.cx.data(), *__restrict cy = L.cy.data(),
-               *__restrict cz = L.cz.data(), *__restrict dg = L.diag.data();
   auto direction_and_apply = [&](double alpha_old, double beta, double mean) -> double {
     const double sc = rn_in;
     auto stage_d = [&](int k, int j0, int j1) {
@@ -807,17 +851,21 @@ SolveStats Poisson::solve(std::vector<double>& x, std::vector<double>& b, double
       double s = 0.0;
       for (int j = j0; j < j1; ++j) {
         const long P0 = L.index(0, j, k);
-        const double* __restrict d = pd;
-        double* __restrict q = pq;
+        const double* __restrict d = pd + P0;
+        double* __restrict q = pq + P0;
+        const double *__restrict ds = d - sy, *__restrict dn = d + sy, *__restrict db = d - sz,
+                     *__restrict dt = d + sz;
+        const double *__restrict ax_ = cx + P0, *__restrict ay_ = cy + P0,
+                     *__restrict az_ = cz + P0, *__restrict ad_ = dg + P0,
+                     *__restrict ayn = cy + P0 + sy, *__restrict azt = cz + P0 + sz;
         double sr = 0.0;
 #pragma omp simd reduction(+ : sr)
         for (int i = 0; i < nx; ++i) {
-          const long P = P0 + i;
-          const double v = dg[P] * d[P] - (cx[P] * d[P - 1] + cx[P + 1] * d[P + 1] +
-                                           cy[P] * d[P - sy] + cy[P + sy] * d[P + sy] +
-                                           cz[P] * d[P - sz] + cz[P + sz] * d[P + sz]);
-          q[P] = v;
-          sr += d[P] * v;
+          const double v = ad_[i] * d[i] - (ax_[i] * d[i - 1] + ax_[i + 1] * d[i + 1] +
+                                            ay_[i] * ds[i] + ayn[i] * dn[i] + az_[i] * db[i] +
+                                            azt[i] * dt[i]);
+          q[i] = v;
+          sr += d[i] * v;
         }
         s += sr;
       }
