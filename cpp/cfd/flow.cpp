@@ -111,7 +111,6 @@ Flow::Flow(Grid grid, FlowParams p_, std::array<int, 6> sides_,
     flag[c].assign(N, 0);
   }
   p.assign(N, 0.0);
-  p_old.assign(N, 0.0);
   p_prev.assign(N, 0.0);
   phi.assign(N, 0.0);
   rhs.assign(N, 0.0);
@@ -203,7 +202,7 @@ std::size_t Flow::bytes() const {
     s += sizeof(double) * (vel[c].size() + old[c].size() + base[c].size() + til[c].size() +
                            iap[c].size()) +
          flag[c].size();
-  s += sizeof(double) * (p.size() + p_old.size() + p_prev.size() + phi.size() + rhs.size() + pb.size() +
+  s += sizeof(double) * (p.size() + p_prev.size() + phi.size() + rhs.size() + pb.size() +
                          extra.size() + force.size()) +
        solid.size();
   return s + poisson.bytes();
@@ -744,7 +743,8 @@ POWDERSTREAM_FLAG_SELECT_SIMD double Flow::assemble_rhs(double dt) {
 
 // u = U~ - grad(p) / a_P on solved and free-boundary faces; p ghosts: periodic copies and, on
 // free boundaries, 2 p_b - p_P so that the two-point gradient is (p_b - p_P)/(h/2).
-POWDERSTREAM_FLAG_SELECT_SIMD void Flow::correct(const std::vector<double>& ph_in) {
+POWDERSTREAM_FLAG_SELECT_SIMD void Flow::correct(const std::vector<double>& ph_in,
+                                                 GuardStats* guard) {
   std::vector<double>& ph = const_cast<std::vector<double>&>(ph_in);
   double* x = ph.data();
   for (int a = 0; a < 3; ++a) {
@@ -774,15 +774,23 @@ POWDERSTREAM_FLAG_SELECT_SIMD void Flow::correct(const std::vector<double>& ph_i
         }
       }
   }
+  // With guard: the guard's figures in the same pass. Periodic duplicates are left out: they
+  // become copies of face 0 (fill_ghosts), which is counted. Wall faces that fill_ghosts sets
+  // are fixed faces, which keep their value here. So the figures are those of the final field.
+  double vmax = 0.0, dmax = 0.0;
+  long nbad = 0;
   for (int c = 0; c < 3; ++c) {
     const long sc = stride(c);
     const double* T = til[c].data();
     double* U = vel[c].data();
+    const double* O = old[c].data();
     const std::uint8_t* fl = flag[c].data();
     const double* idc = id[c].data() + 1;
     const double* IA = iap[c].data();
     const int mx = g.nx + (c == 0), my = g.ny + (c == 1), mz = g.nz + (c == 2);
-#pragma omp parallel for collapse(2) schedule(static) if (parallel())
+    const bool stats = guard != nullptr;
+    // max is order independent and the count exact: the same figures on any thread count
+#pragma omp parallel for collapse(2) schedule(static) reduction(max : vmax, dmax) reduction(+ : nbad) if (parallel())
     for (int k = 0; k < mz; ++k)
       for (int j = 0; j < my; ++j) {
         const long P0 = g.index(0, j, k);
@@ -796,22 +804,40 @@ POWDERSTREAM_FLAG_SELECT_SIMD void Flow::correct(const std::vector<double>& ph_i
         const double* __restrict ir = IA + P0;
         const std::uint8_t* __restrict fr = fl + P0;
         double* __restrict Ur = U + P0;
-        if (c == 0) {
-          const double* __restrict dr = idc;
+        const double* __restrict dr = idc;
+        const double idr = c == 0 ? 0.0 : idc[jk[c]];
+        if (!stats) {
 #pragma omp simd
           for (int i = 0; i < mx; ++i) {
-            const double v = Tr[i] - (xr[i] - xw[i]) * dr[i] * ir[i];
+            const double v = Tr[i] - (xr[i] - xw[i]) * (c == 0 ? dr[i] : idr) * ir[i];
             Ur[i] = (fr[i] & (kFixed | kDup)) ? Tr[i] : v;
           }
         } else {
-          const double idr = idc[jk[c]];
-#pragma omp simd
+          const double* __restrict Or = O + P0;
+          long bad = 0;  // |u| <= DBL_MAX is false for NaN and inf
+          double vm = 0.0, dm = 0.0;
+#pragma omp simd reduction(max : vm, dm) reduction(+ : bad)
           for (int i = 0; i < mx; ++i) {
-            const double v = Tr[i] - (xr[i] - xw[i]) * idr * ir[i];
-            Ur[i] = (fr[i] & (kFixed | kDup)) ? Tr[i] : v;
+            const double v = Tr[i] - (xr[i] - xw[i]) * (c == 0 ? dr[i] : idr) * ir[i];
+            const std::uint8_t f = fr[i];
+            const double u = (f & (kFixed | kDup)) ? Tr[i] : v;
+            Ur[i] = u;
+            const bool dup = (f & kDup) != 0;
+            const double a = std::fabs(u);
+            bad += (!dup && !(a <= 1.7976931348623157e308)) ? 1 : 0;
+            vm = std::max(vm, dup ? 0.0 : a);
+            dm = std::max(dm, (f & kNotSolved) ? 0.0 : std::fabs(u - Or[i]));
           }
+          vmax = std::max(vmax, vm);
+          dmax = std::max(dmax, dm);
+          nbad += bad;
         }
       }
+  }
+  if (guard) {
+    guard->vmax = vmax;
+    guard->dmax = dmax;
+    guard->nbad = nbad;
   }
   const double tg = cpu_now();
   fill_ghosts(vel);  // periodic duplicates and ghost layers
@@ -880,12 +906,12 @@ StepInfo Flow::step(double dt_in) {
   if (!(dt > 0.0) || !std::isfinite(dt)) throw DivergenceError("time step is not finite");
   info.dt = dt;
   double tp = cpu_now();
-  // the state for the restore on failure (parallel copies: serial memcpy of ~30 B per cell
-  // would be a few % of a two-thread step)
+  // the velocity for the restore on failure (parallel copies: serial memcpy of ~30 B per cell
+  // would be a few % of a two-thread step); p itself is not written before the step succeeds
+  // (the solves work in phi)
   copy_parallel(old[0], vel[0]);
   copy_parallel(old[1], vel[1]);
   copy_parallel(old[2], vel[2]);
-  copy_parallel(p_old, p);
   times.copy_state += cpu_now() - tp;
   tp = cpu_now();
   free_bc_pressure();
@@ -896,10 +922,9 @@ StepInfo Flow::step(double dt_in) {
   times.forces += cpu_now() - tp;
   auto restore = [&]() {
     for (int c = 0; c < 3; ++c) vel[c] = old[c];
-    p = p_old;
   };
   // Predictor: U~(u^n) with the old pressure gradient.
-  phi = p;
+  copy_parallel(phi, p);
   auto t0 = clk::now();
   double tm = cpu_now();
   hop(dt);
@@ -931,6 +956,7 @@ StepInfo Flow::step(double dt_in) {
       }
     times.copy_state += cpu_now() - tp;
   }
+  GuardStats guard;
   for (int corr = 0; corr < prm.correctors; ++corr) {
     t0 = clk::now();
     double tm2 = cpu_now();
@@ -958,40 +984,14 @@ StepInfo Flow::step(double dt_in) {
     }
     t0 = clk::now();
     tm2 = cpu_now();
-    correct(phi);
+    correct(phi, corr + 1 == prm.correctors ? &guard : nullptr);
     times.correct += cpu_now() - tm2;
     info.t_correct += secs(t0);
   }
-  // Divergence / blow-up guard: keep the last good state.
+  // Divergence / blow-up guard: keep the last good state (figures from the last correction).
   tp = cpu_now();
-  double vmax = 0.0, dmax = 0.0;
-  long nbad = 0;
-  for (int c = 0; c < 3; ++c) {
-    const double* U = vel[c].data();
-    const double* O = old[c].data();
-    const std::uint8_t* fl = flag[c].data();
-    const int mx = g.nx + (c == 0), my = g.ny + (c == 1), mz = g.nz + (c == 2);
-    // max is order independent and the count exact: the same result on any thread count
-#pragma omp parallel for collapse(2) schedule(static) reduction(max : vmax, dmax) reduction(+ : nbad) if (parallel())
-    for (int k = 0; k < mz; ++k)
-      for (int j = 0; j < my; ++j) {
-        const long P0 = g.index(0, j, k);
-        long bad = 0;  // |u| <= DBL_MAX is false for NaN and inf
-        double vm = 0.0, dm = 0.0;
-#pragma omp simd reduction(max : vm, dm) reduction(+ : bad)
-        for (int i = 0; i < mx; ++i) {
-          const double u = U[P0 + i];
-          const double a = std::fabs(u);
-          bad += !(a <= 1.7976931348623157e308);
-          vm = std::max(vm, a);
-          const double d = (fl[P0 + i] & kNotSolved) ? 0.0 : std::fabs(u - O[P0 + i]);
-          dm = std::max(dm, d);
-        }
-        vmax = std::max(vmax, vm);
-        dmax = std::max(dmax, dm);
-        nbad += bad;
-      }
-  }
+  const double vmax = guard.vmax, dmax = guard.dmax;
+  const long nbad = guard.nbad;
   const bool finite = nbad == 0;
   if (!finite || vmax > prm.speed_limit) {
     restore();
@@ -1002,9 +1002,10 @@ StepInfo Flow::step(double dt_in) {
                              : std::string("non-finite velocity"));
     throw DivergenceError(os.str());
   }
-  copy_parallel(p_prev, p_old);  // p^n (a copy, not a swap: Python holds views of the buffer)
+  // p^n becomes p_prev, phi the new p (copies, not swaps: Python holds views of the buffers)
+  copy_parallel(p_prev, p);
   dt_prev = dt;
-  p = phi;
+  copy_parallel(p, phi);
   times.guard += cpu_now() - tp;
   info.change = vmax > 0.0 ? dmax / vmax : 0.0;
   info.t_total = secs(t_start);

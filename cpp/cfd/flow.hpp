@@ -147,7 +147,7 @@ class Flow {
   std::vector<double> old[3];   // state at the start of the step (restored on failure)
   std::vector<double> base[3];  // u^n + dt f at the faces
   std::vector<double> til[3];   // U~
-  std::vector<double> p, p_old, phi, rhs, pb, extra;
+  std::vector<double> p, phi, rhs, pb, extra;
   // Pressure of the step before the last one and the step that led from it [s]: the first
   // pressure solve starts from p^n + (dt / dt_prev)(p^n - p_prev) (dt_prev = 0: from p^n).
   std::vector<double> p_prev;
@@ -191,7 +191,13 @@ class Flow {
   template <class F>
   void for_plane(int a, int ia, F&& f);
   double assemble_rhs(double dt);  // returns the residual-normalisation floor
-  void correct(const std::vector<double>& ph);
+  // The blow-up guard's figures of the corrected velocity, gathered in the last correction's
+  // pass (Flow::step): max |u| and max |u - u^n| over the faces, non-finite faces counted.
+  struct GuardStats {
+    double vmax = 0.0, dmax = 0.0;
+    long nbad = 0;
+  };
+  void correct(const std::vector<double>& ph, GuardStats* guard = nullptr);
   int n(int a) const { return a == 0 ? g.nx : (a == 1 ? g.ny : g.nz); }
   bool parallel() const { return static_cast<long>(g.cells()) > kOmpMinCells; }
   long stride(int a) const { return a == 0 ? 1 : (a == 1 ? g.sy : g.sz); }

@@ -257,6 +257,7 @@ void Poisson::setup(int nx, int ny, int nz, const bool periodic[3], std::vector<
       L.tmp1.assign(static_cast<std::size_t>(L.nz) * L.ny * C.nx, 0.0f);
       L.tmp2.assign(static_cast<std::size_t>(L.nz) * C.ny * C.nx, 0.0f);
     }
+    for (int d = 0; d < 3; ++d) L.fpw[d].assign(L.pw[d].begin(), L.pw[d].end());
     L.fcx.assign(L.cx.begin(), L.cx.end());
     L.fcy.assign(L.cy.begin(), L.cy.end());
     L.fcz.assign(L.cz.begin(), L.cz.end());
@@ -532,16 +533,24 @@ void Poisson::vcycle(int l) {
     return;
   }
   const int nu = nu_;  // RB-GS sweeps before and after the coarse correction
-  // Pre-smoothing leg: zero x, colours R,B nu times, residual.
+  // Pre-smoothing leg: colours R,B nu times from x = 0, residual. The first red half-sweep
+  // from x = 0 is x = b / diag on the red cells and 0 on the black ones: one contiguous pass
+  // instead of zeroing x and sweeping (the same values: b + sum c 0 = b; at most the sign of
+  // a zero differs).
   double t0 = now();
-  wavefront(L, 2 + 2 * nu, true, [&](int s, int k, int j0, int j1) {
+  wavefront(L, 1 + 2 * nu, true, [&](int s, int k, int j0, int j1) {
     if (s == 0) {
       for (int j = j0; j < j1; ++j) {
-        float* xr = x + L.index(0, j, k);
-        for (int i = 0; i < nx; ++i) xr[i] = 0.0f;
+        const long P0 = L.index(0, j, k);
+        float* __restrict xr = x + P0;
+        const float* __restrict br = b + P0;
+        const float* __restrict ir = id + P0;
+        const int par = (j + k) & 1;  // the first red cell of the row (gs_row, colour 0)
+#pragma omp simd
+        for (int i = 0; i < nx; ++i) xr[i] = ((i & 1) == par) ? br[i] * ir[i] : 0.0f;
       }
-    } else if (s <= 2 * nu) {
-      half((s - 1) & 1, k, j0, j1);
+    } else if (s < 2 * nu) {
+      half(s & 1, k, j0, j1);
     } else {
       for (int j = j0; j < j1; ++j) residual_row(x, b, cx, cy, cz, dg, r, L.index(0, j, k), nx, sy, sz);
     }
@@ -575,7 +584,6 @@ void Poisson::vcycle(int l) {
   const int* px = L.pidx[0].data();
   const int* py = L.pidx[1].data();
   const int* pz = L.pidx[2].data();
-  const double* wx = L.pw[0].data();
   const double* wy = L.pw[1].data();
   const double* wz = L.pw[2].data();
   wavefront(L, 1 + 2 * nu, true, [&](int s, int k, int j0, int j1) {
@@ -599,9 +607,11 @@ void Poisson::vcycle(int l) {
         for (int I = 0; I < C.nx; ++I)
           cr[I] = wyz[0] * c0[I] + wyz[1] * c1[I] + wyz[2] * c2[I] + wyz[3] * c3[I];
         float* __restrict xr = x + P0;
+        const float* __restrict wxf = L.fpw[0].data();
+        const int* __restrict pxi = px;
+#pragma omp simd
         for (int i = 0; i < nx; ++i)
-          xr[i] += static_cast<float>(wx[2 * i]) * cr[px[2 * i]] +
-                   static_cast<float>(wx[2 * i + 1]) * cr[px[2 * i + 1]];
+          xr[i] += wxf[2 * i] * cr[pxi[2 * i]] + wxf[2 * i + 1] * cr[pxi[2 * i + 1]];
       }
     } else {
       half(s & 1, k, j0, j1);

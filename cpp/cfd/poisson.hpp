@@ -73,6 +73,7 @@ struct Level {
   // tables list, per coarse index, the (fine index, weight) pairs: restriction = P^T.
   std::vector<int> pidx[3];
   std::vector<double> pw[3];
+  std::vector<float> fpw[3];  // the same weights in single precision (the V-cycle's)
   std::vector<std::vector<std::pair<int, double>>> rinv[3];
   // Restriction = P^T as compressed rows per axis: coarse index I takes the fine indices
   // ridx[rptr[I] .. rptr[I+1]) with weights rw.
