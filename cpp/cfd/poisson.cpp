@@ -7,7 +7,9 @@
 #include <algorithm>
 #include <array>
 #include <cmath>
+#include <atomic>
 #include <stdexcept>
+#include <thread>
 #include <type_traits>
 
 namespace powderstream::cfd {
@@ -375,18 +377,75 @@ inline void residual_row(const float* __restrict x, const float* __restrict b,
 // a later step); the neighbours in y within the plane were finished at the previous step.
 // So the result is exactly that of the stages run one after the other over the whole level.
 // A periodic axis (ghost copies between stages): the stages run one after the other.
-// Fused on one thread, and on several only with dedicated_cores(): with several threads the
-// wavefront needs a barrier per plane, which on a shared, oversubscribed machine costs a
-// scheduler time slice whenever the partner thread is descheduled; otherwise the stages run one
-// after the other (one barrier per stage, the same arithmetic, hence the same bits).
+// Fused over all rows on one thread, and on several only with dedicated_cores(): with several
+// threads this wavefront needs a barrier per plane, which on a shared, oversubscribed machine
+// costs a scheduler time slice whenever the partner thread is descheduled. Otherwise several
+// threads run wavefront_slabs (a wavefront per slab of planes), or, with a periodic axis or too
+// few planes, the stages one after the other (one barrier per stage). The same arithmetic in
+// each, hence the same bits.
 inline bool fuse_planes(const Level& L) {
   return !(L.per[0] || L.per[1] || L.per[2]) &&
          (!big(L) || omp_get_max_threads() == 1 || dedicated_cores());
 }
 
+// Wait until a partner thread's published progress reaches s (acquire). Spins briefly, then
+// yields the core: on a shared machine the partner may be descheduled.
+inline void wait_for(const std::atomic<int>& a, int s) {
+  for (int spin = 0; a.load(std::memory_order_acquire) < s; ++spin)
+    if (spin > 256) std::this_thread::yield();
+}
+
+// The wavefront on several threads without a barrier per plane: the z-planes are split into
+// one slab per thread, and each thread runs the wavefront of the stages over its own slab,
+// even threads from their lowest plane up, odd threads from their highest plane down. So two
+// neighbouring slabs meet at planes that both threads reach at the same time, at the start or
+// at the end of their sweeps. Stage s on a slab's boundary plane needs stage s - 1 on the
+// partner's facing plane (the only cross-slab dependency of the stages; the anti-dependency,
+// stage s + 1 there not yet done, follows from the same rule seen from the partner): each
+// thread publishes how many stages it has completed on its two boundary planes and waits for
+// the partner's count at most once per stage and boundary, i.e. as often as the stages run
+// one after the other would wait at their barriers, but with the fused pass's single trip
+// through memory. Every stage sees the values the stages run one after the other would see,
+// so the result is the same bits on any thread count.
+template <class Stage>
+void wavefront_slabs(Level& L, int nstages, Stage&& stage) {
+  const int nt = std::min(omp_get_max_threads(), L.nz);
+  std::vector<std::atomic<int>> lo(nt), hi(nt);  // stages completed on each slab's low/high plane
+  for (int t = 0; t < nt; ++t) {
+    lo[t].store(0, std::memory_order_relaxed);
+    hi[t].store(0, std::memory_order_relaxed);
+  }
+#pragma omp parallel num_threads(nt)
+  {
+    const int t = omp_get_thread_num(), tn = omp_get_num_threads();
+    if (tn == nt) {  // always, unless the runtime gave fewer threads (then: one after the other)
+      const int k0 = L.nz * t / tn, k1 = L.nz * (t + 1) / tn, m = k1 - k0;
+      const bool up = (t & 1) == 0;
+      for (int st = 0; st < m + nstages - 1; ++st)
+        for (int s = 0; s < nstages; ++s) {
+          const int q = st - s;
+          if (q < 0 || q >= m) continue;
+          const int k = up ? k0 + q : k1 - 1 - q;
+          if (k == k0 && t > 0) wait_for(hi[t - 1], s);
+          if (k == k1 - 1 && t + 1 < tn) wait_for(lo[t + 1], s);
+          stage(s, k, 0, L.ny);
+          if (k == k0) lo[t].store(s + 1, std::memory_order_release);
+          if (k == k1 - 1) hi[t].store(s + 1, std::memory_order_release);
+        }
+    } else if (t == 0) {
+      for (int s = 0; s < nstages; ++s)
+        for (int k = 0; k < L.nz; ++k) stage(s, k, 0, L.ny);
+    }
+  }
+}
+
 template <class Stage>
 void wavefront(Level& L, int nstages, bool stage_fill, Stage&& stage,
                void (*fill)(const Level&, float*)) {
+  if (!fuse_planes(L) && !(L.per[0] || L.per[1] || L.per[2]) && L.nz >= 2 * omp_get_max_threads()) {
+    wavefront_slabs(L, nstages, stage);
+    return;
+  }
   if (!fuse_planes(L)) {
     for (int s = 0; s < nstages; ++s) {
 #pragma omp parallel if (big(L))

@@ -354,13 +354,16 @@ def test_bad_grid_faces():
         Grid(np.array([0.0, 1.0, 0.5]), np.linspace(0, 1, 3), np.linspace(0, 1, 3))
 
 
-def test_dedicated_cores_fused_wavefront_same_bits():
-    """run.dedicated_cores fuses the multigrid legs and the CG direction pass across two threads
-    (one barrier per plane, cpp/cfd/poisson.hpp); the arithmetic is that of the stage-by-stage
-    passes, so a 40^3 cavity (64 000 cells: above the threading threshold) gives the same bits
-    with it on and off, on two threads."""
+@pytest.mark.parametrize("threads", [2, 3])
+def test_dedicated_cores_fused_wavefront_same_bits(threads):
+    """run.dedicated_cores fuses the multigrid legs and the CG direction pass across the threads
+    (one barrier per plane, cpp/cfd/poisson.hpp); without it the legs run as one wavefront per
+    slab of z-planes, neighbouring slabs waiting for each other only at their boundary planes.
+    Both do the arithmetic of the stage-by-stage passes, so a 40^3 cavity (64 000 cells: above
+    the threading threshold) gives the same bits with it on and off. Three threads: a middle
+    slab meets one partner at the start of its sweep and the other at its end."""
     out = []
-    _common.set_threads(2)
+    _common.set_threads(threads)
     try:
         for on in (False, True):
             _cfd.set_dedicated_cores(on)
