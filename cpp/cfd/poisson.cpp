@@ -891,8 +891,8 @@ SolveStats Poisson::solve(std::vector<double>& x, std::vector<double>& b, double
   // One pass (a wavefront over the z-planes, as in the V-cycle): on plane t the pending update
   // x += alpha_old d and the new direction d = z_p + beta d; on plane t - 1 q = A d and d.q
   // (summed per thread over its rows in plane order: reproducible for a thread count).
-  // With a periodic axis (ghost copies of d between the two), or on several threads (see
-  // fuse_planes), the two stages run one after the other.
+  // On several threads, one wavefront per slab of planes; with a periodic axis (ghost copies of
+  // d between the two), or too few planes, the two stages one after the other.
   auto direction_and_apply = [&](double alpha_old, double beta, double mean) -> double {
     const double sc = rn_in;
     auto stage_d = [&](int k, int j0, int j1) {
@@ -942,7 +942,17 @@ SolveStats Poisson::solve(std::vector<double>& x, std::vector<double>& b, double
     };
     const int nt = omp_get_max_threads();
     std::vector<double> part(nt, 0.0);
-    if (!fuse_planes(L)) {
+    if (big(L) && nt > 1 && !(L.per[0] || L.per[1] || L.per[2]) && L.nz >= 2 * nt) {
+      // one wavefront per slab of planes (see wavefront_slabs), with dedicated cores too (the
+      // same partition of the sum either way); d.q summed per thread over its planes in its
+      // sweep order, then over the threads in order: reproducible per thread count
+      wavefront_slabs(L, 2, [&](int s, int k, int j0, int j1) {
+        if (s == 0)
+          stage_d(k, j0, j1);
+        else
+          part[omp_get_thread_num()] += stage_a(k, j0, j1);
+      });
+    } else if (!fuse_planes(L)) {
 #pragma omp parallel num_threads(nt) if (big(L))
       {
         const int t = omp_get_thread_num(), tn = omp_get_num_threads();

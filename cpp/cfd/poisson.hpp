@@ -34,10 +34,10 @@
 // fused into one pass over the z-planes (a wavefront: stage s works on plane t - s at step t,
 // so every stage sees exactly the values the separate sweeps would see): the same arithmetic
 // as separate sweeps, one trip through memory; so are the CG direction update and q = A d. On
-// several threads each thread runs the V-cycle legs' wavefront over its own slab of z-planes,
-// waiting for its neighbours only at the slab boundaries, once per stage (a barrier per plane
-// would cost a time slice whenever a thread of the shared machine is descheduled); the CG
-// direction pass runs its two stages one after the other. The results are the same.
+// several threads each thread runs these wavefronts over its own slab of z-planes, waiting for
+// its neighbours only at the slab boundaries, once per stage (a barrier per plane would cost a
+// time slice whenever a thread of the shared machine is descheduled). The V-cycle gives the
+// same bits on any thread count; the CG reductions are summed per thread, in a fixed order.
 #pragma once
 
 #include <cstdint>
@@ -53,9 +53,8 @@ namespace powderstream::cfd {
 constexpr long kOmpMinCells = 32768;
 
 // Whether the run has its cores to itself (process-wide, like the thread count; set from
-// run.dedicated_cores). Then the multigrid legs and the CG direction pass are fused into one
-// wavefront over the z-planes across the threads (rows split among them, one barrier per
-// plane). Off by default: on shared cores a barrier waits for a descheduled partner thread for
+// run.dedicated_cores). Then the multigrid legs are fused into one wavefront over the z-planes
+// across the threads (rows split among them, one barrier per plane). Off by default: on shared cores a barrier waits for a descheduled partner thread for
 // a time slice, thousands of times per step; the default runs the legs as one wavefront per
 // slab of planes (poisson.cpp, wavefront_slabs), which waits only at the slab boundaries. The
 // arithmetic is the same either way, so are the results (bit for bit, tests/cfd/test_solver.py).
