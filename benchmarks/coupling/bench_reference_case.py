@@ -127,6 +127,22 @@ def measure(case: Case, fill: float, window: float, threads: int, label: str, co
             iters.append(int(sum(info.iterations)))
             return info
         flow.step = counted_step
+        # The window runs as passes of the driver's loop, and each sim.run() ends with a
+        # checkpoint (a finished run can be continued): one per 0.1 ms pass here, where a 20 ms
+        # production run with the case's checkpoint_interval (1000 ms) writes one at its end.
+        # Their time (the gas and DEM state to disk, ~0.25 s each at 1M cells) is taken out of the
+        # window's output figure and counted once in the extrapolation.
+        ckpt = {"n": 0, "wall_s": 0.0, "cpu_s": 0.0}
+        write0 = sim.write_checkpoint
+
+        def timed_checkpoint():
+            a, b = time.perf_counter(), time.process_time()
+            path = write0()
+            ckpt["n"] += 1
+            ckpt["wall_s"] += time.perf_counter() - a
+            ckpt["cpu_s"] += time.process_time() - b
+            return path
+        sim.write_checkpoint = timed_checkpoint
         st = sim.stepper
         # pre-fill with the gas frozen: drag from the frozen field, no reaction, no gas steps
         t0, c0 = time.perf_counter(), time.process_time()
@@ -139,6 +155,7 @@ def measure(case: Case, fill: float, window: float, threads: int, label: str, co
                        "particles_in_flight": int(sim.core.n)}
         # the measured window
         iters.clear()
+        ckpt.update(n=0, wall_s=0.0, cpu_s=0.0)
         w0, p0 = _timers(st)
         s0, k0, x0, t_sim0 = st.steps, sim.core.n, sim.rec.exchanges, sim.time
         n_samples = []
@@ -149,6 +166,10 @@ def measure(case: Case, fill: float, window: float, threads: int, label: str, co
             n_samples.append(int(sim.core.n))
         wall, cpu = time.perf_counter() - t0, time.process_time() - c0
         w1, p1 = _timers(st)
+        # the window's checkpoints out of its totals and of its output figure (see above)
+        wall -= ckpt["wall_s"]
+        cpu -= ckpt["cpu_s"]
+        w1["output"] -= ckpt["wall_s"]  # (the driver's output timer counts a checkpoint's wall time only)
         ms = (sim.time - t_sim0) * 1e3
         steps = st.steps - s0
         exch = sim.rec.exchanges - x0
@@ -167,6 +188,7 @@ def measure(case: Case, fill: float, window: float, threads: int, label: str, co
             "collisions_so_far": int(sim.rec.collisions_so_far),
             "pressure_iterations_mean": sum(iters) / max(len(iters), 1),
             "pressure_iterations_max": max(iters, default=0),
+            "checkpoints_left_out": {"n": ckpt["n"], "wall_s": ckpt["wall_s"], "cpu_s": ckpt["cpu_s"]},
         }
         rec["load_average_end"] = os.getloadavg()
         return rec
@@ -179,10 +201,14 @@ def extrapolate(rec: dict, t_total_ms: float) -> dict:
     have fewer particles in flight than the filled stream of the window)."""
     w = rec["window"]
     out = {"stream_ms": t_total_ms}
+    ck = w.get("checkpoints_left_out", {"n": 0})
     for clock in ("wall", "cpu"):
-        out[f"{clock}_s"] = w[f"{clock}_s_per_ms"] * t_total_ms
+        # plus the one checkpoint the run writes at its end (checkpoint_interval 1000 ms)
+        one = ck[f"{clock}_s"] / ck["n"] if ck["n"] else 0.0
+        out[f"{clock}_s"] = w[f"{clock}_s_per_ms"] * t_total_ms + one
         out[f"{clock}_min"] = out[f"{clock}_s"] / 60
         out[f"{clock}_split_s"] = {k: v * t_total_ms for k, v in w[f"split_{clock}_s_per_ms"].items()}
+        out[f"{clock}_split_s"]["output"] += one
     return out
 
 

@@ -562,13 +562,25 @@ void Flow::hop_component() {
           for (int i = 0; i < mx; ++i) O[P0 + i] = U[P0 + i];
           continue;
         }
-        for (int i = 0; i < mx; ++i) {
-          const int a0 = T0 == 0 ? i : jk[T0], a1 = T1 == 0 ? i : jk[T1];
-          F0[i] = fl[P0 + i];
-          FN0[i] = (a0 + 2 <= n0) ? fl[P0 + i + s0] : 0;
-          FS0[i] = (a0 - 2 >= -1) ? fl[P0 + i - s0] : 0;
-          FN1[i] = (a1 + 2 <= n1) ? fl[P0 + i + s1] : 0;
-          FS1[i] = (a1 - 2 >= -1) ? fl[P0 + i - s1] : 0;
+        {
+          // (row pointers and selects of loaded values: vectorised; the loads stay inside the
+          // padded array, the rows behind the first and the last one being its ghost rows)
+          const std::uint8_t* __restrict f0 = fl + P0;
+          const std::uint8_t* __restrict fn0 = fl + P0 + s0;
+          const std::uint8_t* __restrict fs0 = fl + P0 - s0;
+          const std::uint8_t* __restrict fn1 = fl + P0 + s1;
+          const std::uint8_t* __restrict fs1 = fl + P0 - s1;
+          const int jt0 = jk[T0], jt1 = jk[T1];
+#pragma omp simd
+          for (int i = 0; i < mx; ++i) {
+            const int a0 = T0 == 0 ? i : jt0, a1 = T1 == 0 ? i : jt1;
+            const long vn0 = fn0[i], vs0 = fs0[i], vn1 = fn1[i], vs1 = fs1[i];
+            F0[i] = f0[i];
+            FN0[i] = (a0 + 2 <= n0) ? vn0 : 0;
+            FS0[i] = (a0 - 2 >= -1) ? vs0 : 0;
+            FN1[i] = (a1 + 2 <= n1) ? vn1 : 0;
+            FS1[i] = (a1 - 2 >= -1) ? vs1 : 0;
+          }
         }
         auto at = [&](int i) {
           const int ic = C == 0 ? i : jk[C];
@@ -864,13 +876,18 @@ double Flow::stable_dt() const {
   const long sy = g.sy, sz = g.sz;
   const double ax = active[0], ay = active[1], az = active[2];
   const double rate = max_rows(g.ny, g.nz, parallel(), [&](int j, int k) {
+    // row pointers and a max reduction: vectorised (the same values; max is order independent)
     double m = 0.0;
     const long P0 = g.index(0, j, k);
-    for (int i = 0; i < g.nx; ++i) {
-      const long P = P0 + i;
-      const double r = ax * std::max(std::fabs(U[P]), std::fabs(U[P + 1])) / hx[i] +
-                       ay * std::max(std::fabs(V[P]), std::fabs(V[P + sy])) / hy[j] +
-                       az * std::max(std::fabs(W[P]), std::fabs(W[P + sz])) / hz[k];
+    const double *__restrict Ur = U + P0, *__restrict Vr = V + P0, *__restrict Vn = V + P0 + sy,
+                 *__restrict Wr = W + P0, *__restrict Wn = W + P0 + sz, *__restrict hxr = hx;
+    const double hyj = hy[j], hzk = hz[k];
+    const int nx = g.nx;
+#pragma omp simd reduction(max : m)
+    for (int i = 0; i < nx; ++i) {
+      const double r = ax * std::max(std::fabs(Ur[i]), std::fabs(Ur[i + 1])) / hxr[i] +
+                       ay * std::max(std::fabs(Vr[i]), std::fabs(Vn[i])) / hyj +
+                       az * std::max(std::fabs(Wr[i]), std::fabs(Wn[i])) / hzk;
       m = std::max(m, r);
     }
     return m;
