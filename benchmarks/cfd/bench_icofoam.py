@@ -166,6 +166,7 @@ def foam_rates(log: str, cells: int, ranks: int = 1) -> dict:
 
 def run_icofoam(n: int, work: Path, ranks: int = 1) -> dict:
     d = work / f"cavity{n}_nu{NU:g}_np{ranks}"
+    shutil.rmtree(d, ignore_errors=True)  # (a repeated run starts from a fresh case)
     foam_case(d, n)
     subprocess.run(["blockMesh", "-case", str(d)], check=True, capture_output=True, env=FOAM_ENV)
     log, wall = icofoam(d, ranks)
@@ -263,21 +264,25 @@ def run_nozzle(work: Path, threads: tuple[int, ...] = (1, 2)) -> dict:
     d, report = nozzle_foam_case(work, dt)
     cells = report["block_cells"]
     out["mesh"] = {k: v for k, v in report.items() if k != "outlet_velocity"}
+    tight = case.model_copy(update={"cfd": case.cfd.model_copy(update={"pressure_relative_tolerance": 0.0})})
     for ranks in threads:
-        if ranks == 1:
-            log, wall = icofoam(d, 1)
-        else:
+        def foam_run(ranks=ranks):
             for p in d.glob("processor*"):
                 shutil.rmtree(p)
             log, wall = icofoam(d, ranks)
-        out[f"icofoam_{ranks}"] = foam_rates(log, cells, ranks)
-        s = FlowSolver.from_case(case)  # cfd.pressure_relative_tolerance 0.05, as the foam case
-        if s.grid.cells != cells:
-            raise RuntimeError(f"grid mismatch: ours {s.grid.cells} cells, OpenFOAM block {cells}")
-        out[f"ours_{ranks}"] = timed_steps(s, NOZZLE_STEPS, dt, ranks)
+            return dict(foam_rates(log, cells, ranks), wall_total_s=wall)
+
+        def ours_run(c=case, ranks=ranks):
+            s = FlowSolver.from_case(c)  # cfd.pressure_relative_tolerance 0.05, as the foam case
+            if s.grid.cells != cells:
+                raise RuntimeError(f"grid mismatch: ours {s.grid.cells} cells, OpenFOAM block {cells}")
+            return timed_steps(s, NOZZLE_STEPS, dt, ranks)
+        runs = [ours_run] + ([lambda: ours_run(tight, 1)] if ranks == 1 else [])
+        foam, ours = alternate(foam_run, runs, REPEAT)
+        out[f"icofoam_{ranks}"] = foam
+        out[f"ours_{ranks}"] = ours[0]
         if ranks == 1:
-            tight = case.model_copy(update={"cfd": case.cfd.model_copy(update={"pressure_relative_tolerance": 0.0})})
-            out["ours_tight_1"] = timed_steps(FlowSolver.from_case(tight), NOZZLE_STEPS, dt, 1)
+            out["ours_tight_1"] = ours[1]
         out[f"speedup_{ranks}"] = out[f"ours_{ranks}"]["cell_steps_per_s"] / out[f"icofoam_{ranks}"]["cell_steps_per_s"]
         print(f"nozzle {ranks}: ours {out[f'ours_{ranks}']['cell_steps_per_s']:.3g}, icoFoam "
               f"{out[f'icofoam_{ranks}']['cell_steps_per_s']:.3g} cell-steps/s", flush=True)
@@ -329,17 +334,43 @@ def profile_table(title: str, r: dict) -> list[str]:
     return lines
 
 
+REPEAT = 3  # --repeat: runs of each side, the fastest kept (the machine is shared)
+REPEAT_MAX_FOAM_S = 60.0  # ... where one icoFoam run takes less than this [s] of wall time
+
+
+def best_of(runs: list[dict]) -> dict:
+    """The fastest of `runs` (highest cell_steps_per_s), with every run's rate listed: on a
+    shared machine the other users only ever slow a run down, so the fastest of a few runs is the
+    closest to the code's own speed. Both sides get the same number of runs (alternating)."""
+    best = dict(max(runs, key=lambda r: r["cell_steps_per_s"]))
+    best["runs_cell_steps_per_s"] = [r["cell_steps_per_s"] for r in runs]
+    return best
+
+
+def alternate(foam_run, ours_runs, repeat: int) -> tuple[dict, list[dict]]:
+    """`foam_run()` and each of `ours_runs` in turn, `repeat` times (once if icoFoam's first run
+    took longer than REPEAT_MAX_FOAM_S); returns the fastest of each side (best_of)."""
+    foams = [foam_run()]
+    ours = [[f()] for f in ours_runs]
+    n = repeat if foams[0].get("wall_total_s", 0.0) < REPEAT_MAX_FOAM_S else 1
+    for _ in range(n - 1):
+        foams.append(foam_run())
+        for o, f in zip(ours, ours_runs):
+            o.append(f())
+    return best_of(foams), [best_of(o) for o in ours]
+
+
 def cavity_two(n: int, work: Path) -> tuple[str, dict]:
     """Cavity n^3 at the current NU: two threads (ours) against two ranks (icoFoam), wall time."""
     load = os.getloadavg()[0]
-    foam = run_icofoam(n, work, ranks=2)
-    ours = run_ours(n, threads=2)
+    foam, (ours,) = alternate(lambda: run_icofoam(n, work, ranks=2), [lambda: run_ours(n, threads=2)], REPEAT)
     key = f"{n}^3, nu={NU:g} (Re {U_LID * L / NU:g})"
     return key, {"icofoam": foam, "ours": ours, "load_1min": load,
                  "speedup": ours["cell_steps_per_s"] / foam["cell_steps_per_s"]}
 
 
 def main() -> None:
+    global NU, REPEAT
     ap = argparse.ArgumentParser()
     ap.add_argument("--sizes", type=int, nargs="+", default=[64, 100])
     ap.add_argument("--no-nozzle", action="store_true")
@@ -348,8 +379,11 @@ def main() -> None:
                     help="rerun only the 2-thread / 2-rank runs into the existing results/icofoam.json")
     ap.add_argument("--nu", type=float, nargs="+", default=[0.01, 1e-4],
                     help="kinematic viscosities [m^2/s] to run (0.01 = the peers' Re 10 case)")
+    ap.add_argument("--repeat", type=int, default=REPEAT,
+                    help=f"runs of each side, alternating, the fastest kept (only where one icoFoam run "
+                         f"takes < {REPEAT_MAX_FOAM_S:g} s)")
     args = ap.parse_args()
-    global NU
+    REPEAT = max(1, args.repeat)
     _common.set_threads(1)
     work = Path(tempfile.mkdtemp(prefix="ps-bench-cfd-"))
     out = ROOT / "benchmarks/cfd/results"
@@ -372,14 +406,13 @@ def main() -> None:
         write_md(result, out)
         return
     result = {"command": "PYTHONPATH=src .venv/bin/python benchmarks/cfd/bench_icofoam.py " + " ".join(sys.argv[1:]),
-              "machine_load_1min": os.getloadavg()[0], "cavity": {}, "cavity_2": {}}
+              "machine_load_1min": os.getloadavg()[0], "cavity": {}, "cavity_2": {}, "repeat": REPEAT}
     try:
         for nu in args.nu:
             NU = nu
             for n in args.sizes:
-                foam = run_icofoam(n, work)
-                ours = run_ours(n)
-                tight = run_ours(n, rel_tol=0.0)
+                foam, (ours, tight) = alternate(lambda: run_icofoam(n, work),
+                                                [lambda: run_ours(n), lambda: run_ours(n, rel_tol=0.0)], REPEAT)
                 tight.pop("U")
                 diff = np.abs(ours.pop("U") - foam.pop("U")).max() / U_LID
                 key = f"{n}^3, nu={nu:g} (Re {U_LID * L / nu:g})"
@@ -413,7 +446,10 @@ def write_md(result: dict, out: Path) -> None:
              f"Command: `{result['command']}`; 1-min load average {result['machine_load_1min']:.1f} at the start, "
              f"{result['machine_load_1min_end']:.1f} at the end (shared 2-core machine: absolute numbers are noisy, "
              "each ratio is measured in the same sitting). One core each: process CPU time per step "
-             "(icoFoam's ExecutionTime), steps 2..N.", "",
+             "(icoFoam's ExecutionTime), steps 2..N. "
+             f"Each side ran {result.get('repeat', 1)} times, alternating, wherever one icoFoam run takes less "
+             f"than {REPEAT_MAX_FOAM_S:g} s (every case here but 100^3 at Re 10), and the fastest run of each side "
+             "is kept (the other users of the machine only slow a run down; every run's rate is in icofoam.json).", "",
              "Both solve the non-final corrector to relTol 0.05 and the last to 1e-6; \"tight\" is ours with every "
              "corrector to 1e-6 (`cfd.pressure_relative_tolerance = 0`).", "",
              "| cavity | nu dt sum 4/h^2 | icoFoam cell-steps/s | ours cell-steps/s | speed-up | ours tight | speed-up tight | p iterations per solve (foam / ours / tight) | max abs(u - u_foam) / U |",
@@ -474,23 +510,33 @@ def write_md(result: dict, out: Path) -> None:
                   "iteration it moves about 200 B per cell: about 130 B in the double CG passes (direction update "
                   "fused with q = A d: d, x, the four operator arrays, q; the residual update with the "
                   "single-precision V-cycle input; the reductions r.z, q.z) and the V-cycle (single precision, the "
-                  "red-black half-sweeps as stride-2 loops over one colour, fused into two passes per level on one "
-                  "thread). More smoothing sweeps (3 or 4 per leg) cut the iterations but not the time, one cut "
-                  "them too little (measured again after the change above); 512-bit vectors for the gas core "
-                  "measured the same as GCC's default 256.",
+                  "red-black half-sweeps as stride-2 loops over one colour, fused into two passes per level). "
+                  "The CG passes ran 2x faster once their loops index rows by pointer (with `P0 + i` inside a lambda "
+                  "GCC had vectorised them with gathers: checked in the disassembly). More smoothing sweeps (3 or 4 "
+                  "per leg) cut the iterations but not the time, one cut them too little; a red-black layout with "
+                  "the colours stored apart measured only 5-20 % faster half-sweeps in a micro-benchmark (the "
+                  "half-sweep is bound by its per-row overheads and memory, not by the de-interleaving), so it was "
+                  "not done.",
                   f"- The momentum evaluations (3 per step: predictor and 2 correctors) are {100 * p['momentum'] / t:.0f} %: "
                   "vectorised; the van Leer limiter costs ~20 ms of them (the same sweep with linear convection: "
-                  "33 ms), not by its divisions (one division for two faces measured slower); each face value is "
-                  "computed by both control volumes that share it, so a face-based sweep could save part of it.",
+                  "33 ms), and not by its divisions (a multiplication in their place measured the same). Each face "
+                  "value is computed by both control volumes that share it: leaving out the second evaluation (a "
+                  "wrong scheme, timed only) saved 16 % of the momentum time, the most a face-based sweep could "
+                  "save. Vectorising the faces at the row ends too (x-dependent second neighbours as selects) "
+                  "measured slower; they stay one by one.",
                   f"- Velocity corrections with ghost layers {100 * p['correct'] / t:.0f} %, face forces "
-                  f"{100 * p['forces'] / t:.0f} %, state copies and the blow-up guard "
-                  f"{100 * (p['copy_state'] + p['guard']) / t:.0f} %: vectorised single passes over memory, at the "
-                  "bandwidth of the machine (vectorising them changed little).",
-                  "- Two threads share one memory bus. By default the multigrid wavefront is fused only on one "
-                  "thread: a barrier per plane costs a time slice whenever the partner thread is descheduled on a "
-                  "shared machine. `run.dedicated_cores = true` (`_cfd.set_dedicated_cores`) fuses it on two "
-                  "threads too, ~10 % faster on a quiet machine, the same bits; the 2-thread rows here are "
-                  "without it.",
+                  f"{100 * p['forces'] / t:.0f} %, state copies "
+                  f"{100 * p['copy_state'] / t:.0f} %: single passes over memory. Until 13 Dec 2026 the corrections, "
+                  "face forces and pressure right-hand side were scalar: GCC 12 does not vectorise a select of "
+                  "doubles by a one-byte flag at its default 256-bit width (\"no vectype\", -fopt-info-vec), so "
+                  "these functions are compiled for 512-bit vectors (`POWDERSTREAM_FLAG_SELECT_SIMD`, flow.cpp); "
+                  "the blow-up guard's figures are taken in the last correction's pass.",
+                  "- Two threads share one memory bus. The multigrid legs and the CG direction pass run as one "
+                  "wavefront per slab of z-planes per thread, the two threads waiting for each other only at the "
+                  "slab boundaries, once per stage (a barrier per plane costs a time slice whenever the partner "
+                  "thread is descheduled on a shared machine); the V-cycle gives the same bits on any thread "
+                  "count. `run.dedicated_cores = true` (barriers per plane) measured within 1 % of it on the "
+                  "reference case; the 2-thread rows here are without it.",
                   ""]
     if "command_parallel" in result:
         lines += [f"2-thread / 2-rank figures rerun with `{result['command_parallel']}` (1-min load at its end "

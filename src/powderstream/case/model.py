@@ -116,9 +116,10 @@ class RunSpec(Section):
     dedicated_cores: bool = Field(
         False,
         description="the run has its cores to itself: the gas solver's multigrid passes are fused across "
-        "threads with a barrier per grid plane (~10 % faster two-thread steps); leave false when other "
-        "jobs share the cores (a descheduled thread then stalls every barrier); the results are the same "
-        "bits either way",
+        "threads with a barrier per grid plane; the default (false) runs them as one wavefront per slab of "
+        "grid planes, which waits only at the slab boundaries and measured as fast (within 1 %) on a quiet "
+        "machine and safer on shared cores (a descheduled thread stalls every barrier); the results are the "
+        "same bits either way",
     )
     backend: Literal["native", "yade-openfoam"] = Field(
         "native",
