@@ -680,41 +680,6 @@ void Poisson::vcycle(int l) {
   times.level[l] += now() - t_in;
 }
 
-double Poisson::dot(const std::vector<double>& a, const std::vector<double>& b, int l) {
-  const Level& L = lv_[l];
-  const double* pa = a.data();
-  const double* pb = b.data();
-  return reduce_rows(L, [&](int j, int k) {
-    const long P0 = L.index(0, j, k);
-    double s = 0.0;
-#pragma omp simd reduction(+ : s)
-    for (int i = 0; i < L.nx; ++i) s += pa[P0 + i] * pb[P0 + i];
-    return s;
-  });
-}
-
-void Poisson::project(std::vector<double>& v) {
-  if (!singular_ || nfluid_ == 0) return;
-  const Level& L = lv_[0];
-  const std::uint8_t* fl = fluid_.data();
-  double* pv = v.data();
-  const double mean = reduce_rows(L, [&](int j, int k) {
-                        const long P0 = L.index(0, j, k);
-                        double s = 0.0;
-#pragma omp simd reduction(+ : s)
-                        for (int i = 0; i < L.nx; ++i) s += fl[P0 + i] ? pv[P0 + i] : 0.0;
-                        return s;
-                      }) /
-                      static_cast<double>(nfluid_);
-#pragma omp parallel for collapse(2) schedule(static) if (big(L))
-  for (int k = 0; k < L.nz; ++k)
-    for (int j = 0; j < L.ny; ++j) {
-      const long P0 = L.index(0, j, k);
-      for (int i = 0; i < L.nx; ++i)
-        if (fl[P0 + i]) pv[P0 + i] -= mean;
-    }
-}
-
 namespace {
 // Deterministic multi-sum over the rows of a level: row_sums(j, k, acc) adds into acc[0..N).
 template <int N, class F>

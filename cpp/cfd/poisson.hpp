@@ -168,8 +168,6 @@ class Poisson {
   void fill_periodic_f(int l, std::vector<float>& x);
   void restrict_to(int l);
   void vcycle(int l);
-  void project(std::vector<double>& v);
-  double dot(const std::vector<double>& a, const std::vector<double>& b, int l);
 };
 
 }  // namespace powderstream::cfd
