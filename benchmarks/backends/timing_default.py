@@ -60,17 +60,15 @@ def command(which: str, base: Path, end_time: float, settle: int | None) -> list
             cmd.append(str(f))
         return cmd + ["--backend", "yade-openfoam", "--fluid-ranks", "1", "--end-time", ms,
                       "-o", str(base / "default-yof"), "--force"]
-    if which == "small":
+    # the small case: one runner of crosscheck_yade_openfoam.py in a fresh interpreter
+    small = {"small": ("run_native", f"'small-native-1t', {end_time!r}, True, 1, False"),
+             "smallyof": ("run_yof", f"1, {end_time!r}, False")}
+    if which in small:
+        func, args = small[which]
         code = ("import sys, warnings; warnings.filterwarnings('ignore');"
                 f"sys.path.insert(0, {str(HERE)!r});"
-                "from pathlib import Path; from crosscheck_yade_openfoam import run_native;"
-                f"run_native(Path({str(base)!r}), 'small-native-1t', {end_time!r}, True, 1, False)")
-        return [PY, "-c", code]
-    if which == "smallyof":
-        code = ("import sys, warnings; warnings.filterwarnings('ignore');"
-                f"sys.path.insert(0, {str(HERE)!r});"
-                "from pathlib import Path; from crosscheck_yade_openfoam import run_yof;"
-                f"run_yof(Path({str(base)!r}), 1, {end_time!r}, False)")
+                f"from pathlib import Path; from crosscheck_yade_openfoam import {func};"
+                f"{func}(Path({str(base)!r}), {args})")
         return [PY, "-c", code]
     raise SystemExit(f"unknown run {which!r}: native | yof | small | smallyof")
 

@@ -6,6 +6,7 @@ MPI. Skipped, with the reason, when the stack of scripts/install-yade-openfoam.s
 
 from __future__ import annotations
 
+import contextlib
 import os
 import subprocess
 import warnings
@@ -155,21 +156,10 @@ def _group_alive(sid: int) -> bool:
     return bool(stack.session_processes(sid))
 
 
-def test_a_dying_rank_stops_the_job_and_keeps_the_logs(yof, tmp_path):
-    """The solver dies at start (its couplingProperties removed): OpenFOAM's fatal error aborts
-    MPI_COMM_WORLD, the launcher reports a SimulationError naming the log, and no process of the
-    job is left (checked over its session: mpiexec and every rank)."""
-    from pathlib import Path
-
-    from powderstream.backends.yade_openfoam.foamcase import build_mesh, write_dictionaries
-
-    setup = SphereSetup(steps=5)
-    d = tmp_path / "dies"
-    spec = setup.foam_spec(1)
-    write_dictionaries(spec, d)
-    build_mesh(spec, d, yof.utility_environment())
-    setup.yade_config().write(d)
-    (d / "constant" / "couplingProperties").unlink()
+@contextlib.contextmanager
+def _launched_pgid():
+    """Record the process id (= the session and group id) of the process the block starts (the
+    job's mpiexec) in the yielded dict under "pgid"."""
     seen = {}
     real_popen = subprocess.Popen
 
@@ -180,11 +170,36 @@ def test_a_dying_rank_stops_the_job_and_keeps_the_logs(yof, tmp_path):
 
     subprocess.Popen = spy
     try:
-        with pytest.raises(SimulationError, match="log"):
-            stack.run_mpmd(stack.mpmd_command(yof, Path("yade/yade_driver.py"), 1), d,
-                           yof.environment(), d / "log.run", timeout=60)
+        yield seen
     finally:
         subprocess.Popen = real_popen
+
+
+def _sphere_case(yof, d, steps: int):
+    """The single-sphere set-up's mesh and dictionaries in `d`; returns the set-up (the caller
+    writes the YADE configuration, which it may change first)."""
+    from powderstream.backends.yade_openfoam.foamcase import build_mesh, write_dictionaries
+
+    setup = SphereSetup(steps=steps)
+    spec = setup.foam_spec(1)
+    write_dictionaries(spec, d)
+    build_mesh(spec, d, yof.utility_environment())
+    return setup
+
+
+def test_a_dying_rank_stops_the_job_and_keeps_the_logs(yof, tmp_path):
+    """The solver dies at start (its couplingProperties removed): OpenFOAM's fatal error aborts
+    MPI_COMM_WORLD, the launcher reports a SimulationError naming the log, and no process of the
+    job is left (checked over its session: mpiexec and every rank)."""
+    from pathlib import Path
+
+    d = tmp_path / "dies"
+    setup = _sphere_case(yof, d, 5)
+    setup.yade_config().write(d)
+    (d / "constant" / "couplingProperties").unlink()
+    with _launched_pgid() as seen, pytest.raises(SimulationError, match="log"):
+        stack.run_mpmd(stack.mpmd_command(yof, Path("yade/yade_driver.py"), 1), d,
+                       yof.environment(), d / "log.run", timeout=60)
     assert (d / "log.run").stat().st_size > 0
     assert not _group_alive(seen["pgid"])
 
@@ -197,43 +212,30 @@ def test_a_solver_killed_mid_run_stops_the_job_and_keeps_partial_results(yof, tm
     YADE's last periodic save (every 0.5 s here) and the summary with status 'failed'."""
     import signal
 
-    from powderstream.backends.yade_openfoam.foamcase import build_mesh, write_dictionaries
     from powderstream.backends.yade_openfoam.results import collect
 
-    setup = SphereSetup(steps=5000)
     d = tmp_path / "killed"
-    spec = setup.foam_spec(1)
-    write_dictionaries(spec, d)
-    build_mesh(spec, d, yof.utility_environment())
+    setup = _sphere_case(yof, d, 5000)
     cfg = setup.yade_config()
     cfg.records_every_s = 0.5
     cfg.write(d)
     seen = {}
-    real_popen = subprocess.Popen
-
-    def spy(*a, **k):
-        p = real_popen(*a, **k)
-        seen["pgid"] = p.pid
-        return p
 
     def progress(t, it, of, n):
         # the second progress line (>= 1 s in, so a periodic save exists): kill the solver
         seen["reports"] = seen.get("reports", 0) + 1
         if seen["reports"] == 2 and "killed" not in seen:
-            for pid, comm in stack.session_processes(seen["pgid"]).items():
+            for pid, comm in stack.session_processes(launched["pgid"]).items():
                 if comm.startswith("powderstreamFoa"):
                     os.kill(pid, signal.SIGKILL)
                     seen["killed"] = pid
 
-    subprocess.Popen = spy
-    try:
-        with pytest.raises(SimulationError, match="failed.*all ranks stopped.*log"):
-            stack.run_mpmd(stack.mpmd_command(yof, Path("yade/yade_driver.py"), 1), d,
-                           yof.environment(), d / "log.run", timeout=120, progress=progress)
-    finally:
-        subprocess.Popen = real_popen
+    stopped = "failed.*all ranks stopped.*log"
+    with _launched_pgid() as launched, pytest.raises(SimulationError, match=stopped):
+        stack.run_mpmd(stack.mpmd_command(yof, Path("yade/yade_driver.py"), 1), d,
+                       yof.environment(), d / "log.run", timeout=120, progress=progress)
     assert "killed" in seen
-    assert not _group_alive(seen["pgid"])
+    assert not _group_alive(launched["pgid"])
     s = collect(tmp_path / "out", d, message="killed")
     assert s["status"] == "failed" and s["message"] == "killed"
     partial = s["yade_openfoam"]["time"]["dem_iterations"]
@@ -246,29 +248,15 @@ def _run_mismatched(yof, d, foam_steps: int, yade_steps: int, timeout: float):
     job's session id (the exception propagates)."""
     from pathlib import Path
 
-    from powderstream.backends.yade_openfoam.foamcase import build_mesh, write_dictionaries
-
-    setup = SphereSetup(steps=foam_steps)
-    spec = setup.foam_spec(1)
-    write_dictionaries(spec, d)
-    build_mesh(spec, d, yof.utility_environment())
+    setup = _sphere_case(yof, d, foam_steps)
     cfg = setup.yade_config()
     cfg.cfd_steps = yade_steps
     cfg.write(d)
-    seen = {}
-    real_popen = subprocess.Popen
-
-    def spy(*a, **k):
-        p = real_popen(*a, **k)
-        seen["pgid"] = p.pid
-        return p
-
-    subprocess.Popen = spy
     try:
-        stack.run_mpmd(stack.mpmd_command(yof, Path("yade/yade_driver.py"), 1), d,
-                       yof.environment(), d / "log.run", timeout=timeout)
+        with _launched_pgid() as seen:
+            stack.run_mpmd(stack.mpmd_command(yof, Path("yade/yade_driver.py"), 1), d,
+                           yof.environment(), d / "log.run", timeout=timeout)
     finally:
-        subprocess.Popen = real_popen
         the_pgid[0] = seen.get("pgid")
 
 
