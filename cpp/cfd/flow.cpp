@@ -25,6 +25,12 @@ namespace powderstream::cfd {
 namespace {
 constexpr std::uint8_t kNotSolved = kFixed | kFreeBC | kDup;
 
+// The two axes of a plane normal to axis a, the inner loop's first: x whenever it is one of them
+// (contiguous rows; with (a + 1) % 3 first, the planes normal to y were walked along z, one
+// plane apart per step).
+constexpr int inner_axis(int a) { return a == 1 ? 0 : (a + 1) % 3; }
+constexpr int outer_axis(int a) { return a == 1 ? 2 : (a + 2) % 3; }
+
 // Limited value at a control-volume face, upwind U, downwind D, second upwind UU; theta is the
 // weight of D in the linear interpolant (1/2 on a uniform grid). Van Leer's limiter (van Leer
 // 1974, J. Comput. Phys. 14:361, the "harmonic" limiter; the limiter psi(r) = (r + |r|)/(1 + |r|)
@@ -307,7 +313,7 @@ void Flow::finalize_fixed() { fill_ghosts(vel); }
 void Flow::fill_ghosts(std::vector<double>* v) {
   for (int a = 0; a < 3; ++a) {
     const int na = n(a);
-    const int b1 = (a + 1) % 3, b2 = (a + 2) % 3;
+    const int b1 = inner_axis(a), b2 = outer_axis(a);
     const Side slo = static_cast<Side>(sides[2 * a]), shi = static_cast<Side>(sides[2 * a + 1]);
     for (int c = 0; c < 3; ++c) {
       double* x = v[c].data();
@@ -613,7 +619,7 @@ void Flow::hop_component() {
 
 template <class F>
 void Flow::for_plane(int a, int ia, F&& f) {
-  const int b1 = (a + 1) % 3, b2 = (a + 2) % 3;
+  const int b1 = inner_axis(a), b2 = outer_axis(a);
 #pragma omp parallel for schedule(static) if (parallel())
   for (int q = 0; q < n(b2); ++q)
     for (int r = 0; r < n(b1); ++r) {
@@ -761,7 +767,7 @@ POWDERSTREAM_FLAG_SELECT_SIMD void Flow::correct(const std::vector<double>& ph_i
   double* x = ph.data();
   for (int a = 0; a < 3; ++a) {
     const int na = n(a);
-    const int b1 = (a + 1) % 3, b2 = (a + 2) % 3;
+    const int b1 = inner_axis(a), b2 = outer_axis(a);
     const bool per = sides[2 * a] == static_cast<int>(Side::periodic);
 #pragma omp parallel for schedule(static) if (parallel())
     for (int q = -1; q <= n(b2); ++q)

@@ -256,6 +256,22 @@ void Poisson::setup(int nx, int ny, int nz, const bool periodic[3], std::vector<
           L.rptr[d].push_back(static_cast<int>(L.ridx[d].size()));
         }
       }
+      {  // the interior run of x-rows of the pattern 2I-1 .. 2I+2, 1/4 3/4 3/4 1/4 (see Level)
+        auto regular = [&](int I) {
+          const int q0 = L.rptr[0][I];
+          if (L.rptr[0][I + 1] - q0 != 4) return false;
+          const float w[4] = {0.25f, 0.75f, 0.75f, 0.25f};
+          for (int m = 0; m < 4; ++m)
+            if (L.ridx[0][q0 + m] != 2 * I - 1 + m || L.rw[0][q0 + m] != w[m]) return false;
+          return true;
+        };
+        L.rx0 = L.rx1 = 0;
+        int I = 0;
+        while (I < cn[0] && !regular(I)) ++I;
+        L.rx0 = I;
+        while (I < cn[0] && regular(I)) ++I;
+        L.rx1 = I;
+      }
       L.tmp1.assign(static_cast<std::size_t>(L.nz) * L.ny * C.nx, 0.0f);
       L.tmp2.assign(static_cast<std::size_t>(L.nz) * C.ny * C.nx, 0.0f);
     }
@@ -516,6 +532,7 @@ void Poisson::restrict_to(int l) {
   const int *pz = L.rptr[2].data(), *iz = L.ridx[2].data();
   const float *wx = L.rw[0].data(), *wy = L.rw[1].data(), *wz = L.rw[2].data();
   const int Cx = C.nx, Cy = C.ny;
+  const int rx0 = L.rx0, rx1 = L.rx1;
 #pragma omp parallel if (big(L))
   {
 #pragma omp for collapse(2) schedule(static)
@@ -523,9 +540,28 @@ void Poisson::restrict_to(int l) {
       for (int j = 0; j < L.ny; ++j) {
         const float* rr = r + L.index(0, j, k);
         float* o = t1 + (static_cast<long>(k) * L.ny + j) * Cx;
-        for (int I = 0; I < Cx; ++I) {
+        for (int I = 0; I < rx0; ++I) {
           float s = 0.0f;
-          for (int q = px[I]; q < px[I + 1]; ++q) s += wx[q] * rr[ix[q]];
+          for (int q = px[I]; q < px[I + 1]; ++q) s = std::fma(wx[q], rr[ix[q]], s);
+          o[I] = s;
+        }
+        {  // the interior pattern: the same four fused multiply-adds in the same order, vectorised
+          // (explicit fma in both loops: the same bits whatever the compiler contracts)
+          const float* __restrict ra = rr;
+          float* __restrict oa = o;
+#pragma omp simd
+          for (int I = rx0; I < rx1; ++I) {
+            float s = 0.0f;
+            s = std::fma(0.25f, ra[2 * I - 1], s);
+            s = std::fma(0.75f, ra[2 * I], s);
+            s = std::fma(0.75f, ra[2 * I + 1], s);
+            s = std::fma(0.25f, ra[2 * I + 2], s);
+            oa[I] = s;
+          }
+        }
+        for (int I = std::max(rx0, rx1); I < Cx; ++I) {
+          float s = 0.0f;
+          for (int q = px[I]; q < px[I + 1]; ++q) s = std::fma(wx[q], rr[ix[q]], s);
           o[I] = s;
         }
       }

@@ -81,6 +81,10 @@ struct Level {
   // ridx[rptr[I] .. rptr[I+1]) with weights rw.
   std::vector<int> rptr[3], ridx[3];
   std::vector<float> rw[3];
+  // Along x, the coarse indices [rx0, rx1) whose rows are the interior pattern: fine 2I-1 .. 2I+2
+  // with weights 1/4, 3/4, 3/4, 1/4 in that order (restrict_to runs them as one vectorised
+  // stride-2 loop, the others by their compressed rows; the same sums in the same order).
+  int rx0 = 0, rx1 = 0;
   // Face coefficients at the west/south/bottom face of each cell (padded layout of grid.hpp),
   // double (the operator of the outer CG; the coarse levels keep them only for the setup).
   std::vector<double> cx, cy, cz, diag;
