@@ -12,8 +12,10 @@
 
 // Loops that select between double values by a one-byte face flag: GCC 12 vectorises them only
 // with 512-bit vectors ("no vectype" at its default width of 256 bits on AVX-512 CPUs, checked
-// with -fopt-info-vec); scalar, they were ~10 % of a step. The attribute changes the vector
-// width of these functions, not their arithmetic (lane-wise, no reductions reordered).
+// with -fopt-info-vec); scalar, they were ~10 % of a step. The momentum sweep (64-bit flags,
+// vectorised either way) is 9 % faster with them on the cavity, 2.5 % on the nozzle (measured).
+// The attribute changes the vector width of these functions, not their arithmetic (lane-wise, no
+// reductions reordered: the same bits, checked on the cavity and the nozzle).
 #if defined(__AVX512F__)
 #define POWDERSTREAM_FLAG_SELECT_SIMD __attribute__((target("prefer-vector-width=512")))
 #else
@@ -510,7 +512,7 @@ inline __attribute__((always_inline)) double hop_face(
 
 // The sweep of component C over all its faces (see Flow::hop).
 template <int C, bool LIM>
-void Flow::hop_component() {
+POWDERSTREAM_FLAG_SELECT_SIMD void Flow::hop_component() {
   constexpr int T0 = (C + 1) % 3, T1 = (C + 2) % 3;
   HopArgs A;
   A.U = vel[C].data();
