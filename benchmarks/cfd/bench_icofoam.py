@@ -529,7 +529,8 @@ def write_md(result: dict, out: Path) -> None:
                   f"{100 * p['copy_state'] / t:.0f} %: single passes over memory. Until 13 Dec 2026 the corrections, "
                   "face forces and pressure right-hand side were scalar: GCC 12 does not vectorise a select of "
                   "doubles by a one-byte flag at its default 256-bit width (\"no vectype\", -fopt-info-vec), so "
-                  "these functions are compiled for 512-bit vectors (`POWDERSTREAM_FLAG_SELECT_SIMD`, flow.cpp); "
+                  "these functions are compiled for 512-bit vectors (`POWDERSTREAM_FLAG_SELECT_SIMD`, flow.cpp; "
+                  "the momentum sweep too, 9 % faster on the cavity and 2.5 % on the nozzle, the same bits); "
                   "the blow-up guard's figures are taken in the last correction's pass.",
                   "- Two threads share one memory bus. The multigrid legs and the CG direction pass run as one "
                   "wavefront per slab of z-planes per thread, the two threads waiting for each other only at the "
