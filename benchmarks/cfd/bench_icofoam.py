@@ -457,7 +457,7 @@ def write_md(result: dict, out: Path) -> None:
     for n, r in result["cavity"].items():
         tt = r.get("ours_tight", {})
         lines.append(f"| {n} | {r['viscous_number']:.3g} | {r['icofoam']['cell_steps_per_s']:.3g} | {r['ours']['cell_steps_per_s']:.3g} | "
-                     f"{r['speedup']:.1f}x | {tt.get('cell_steps_per_s', float('nan')):.3g} | {r.get('speedup_tight', float('nan')):.1f}x | "
+                     f"{r['speedup']:.3g}x | {tt.get('cell_steps_per_s', float('nan')):.3g} | {r.get('speedup_tight', float('nan')):.3g}x | "
                      f"{r['icofoam']['p_iterations_mean']:.1f} / {r['ours']['p_iterations_mean']:.1f} / {tt.get('p_iterations_mean', float('nan')):.1f} | "
                      f"{r['max_velocity_difference_over_lid']:.2e} |")
     if "nozzle_default" in result:
@@ -472,12 +472,12 @@ def write_md(result: dict, out: Path) -> None:
             if f"ours_{ranks}" not in z:
                 continue
             f, o = z[f"icofoam_{ranks}"], z[f"ours_{ranks}"]
-            lines.append(f"| {ranks} | {f['cell_steps_per_s']:.3g} | {o['cell_steps_per_s']:.3g} | {z[f'speedup_{ranks}']:.1f}x | "
+            lines.append(f"| {ranks} | {f['cell_steps_per_s']:.3g} | {o['cell_steps_per_s']:.3g} | {z[f'speedup_{ranks}']:.3g}x | "
                          f"{f['p_iterations_mean']:.1f} / {o['p_iterations_mean']:.1f} | {o['clock']} |")
         if "ours_tight_1" in z:
             o = z["ours_tight_1"]
             lines.append(f"| 1, ours tight | {z['icofoam_1']['cell_steps_per_s']:.3g} | {o['cell_steps_per_s']:.3g} | "
-                         f"{o['cell_steps_per_s'] / z['icofoam_1']['cell_steps_per_s']:.1f}x | "
+                         f"{o['cell_steps_per_s'] / z['icofoam_1']['cell_steps_per_s']:.3g}x | "
                          f"{z['icofoam_1']['p_iterations_mean']:.1f} / {o['p_iterations_mean']:.1f} | {o['clock']} |")
         lines.append(f"\n1-min load average before the nozzle runs: {result['machine_load_1min_nozzle']:.1f}"
                      + (f", before the 2-thread rerun: {result['machine_load_1min_nozzle_2']:.1f}"
@@ -485,7 +485,7 @@ def write_md(result: dict, out: Path) -> None:
     for key, r in result["cavity_2"].items():
         lines += ["", f"Two threads (ours, OMP_NUM_THREADS=2) vs two ranks (`mpirun -np 2 icoFoam -parallel`), cavity {key}, "
                   f"wall time per step (1-min load {r['load_1min']:.1f}): icoFoam {r['icofoam']['cell_steps_per_s']:.3g}, "
-                  f"ours {r['ours']['cell_steps_per_s']:.3g} cell-steps/s, {r['speedup']:.1f}x."]
+                  f"ours {r['ours']['cell_steps_per_s']:.3g} cell-steps/s, {r['speedup']:.3g}x."]
     lines += ["", "| stencil n | roofline (stencil.c) cell-updates/s | ours (pressure operator) | cell-update ratio | fraction of the measured bandwidth (48 B vs 24 B per cell) |",
               "|---|---|---|---|---|"]
     for n, r in result["stencil"].items():
