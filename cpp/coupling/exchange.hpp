@@ -595,6 +595,21 @@ inline void axis_block(const AxisLocator& A, const double* pos, std::size_t nb, 
 // interpolant) of the staggered component `comp` (0 = u on x-faces, 1 = v, 2 = w) for the nb
 // particles of a block. The summation order is fixed (z outer, y inner), so every particle gets
 // the same bits whatever the block, thread or vector lane.
+// The trilinear blend of the 8 corner values a[qz][qy][qx]: linear in x along each row, then the
+// rows weighted in y and z, in this fixed order (interp_block's derivatives reuse the same row
+// values): every path gives the same bits.
+inline double trilinear_blend(double a000, double a001, double a010, double a011, double a100,
+                              double a101, double a110, double a111, double wx0, double wx1,
+                              double wy0, double wy1, double wz0, double wz1) {
+  const double l00 = wx0 * a000 + wx1 * a001, l01 = wx0 * a010 + wx1 * a011;
+  const double l10 = wx0 * a100 + wx1 * a101, l11 = wx0 * a110 + wx1 * a111;
+  double v = wy0 * wz0 * l00;
+  v += wy1 * wz0 * l01;
+  v += wy0 * wz1 * l10;
+  v += wy1 * wz1 * l11;
+  return v;
+}
+
 template <int comp, bool grad>
 inline void interp_block(const View3& f, const AxisBlock S[3], std::size_t nb, double* val,
                          double* g /* (nb, 3, 3) rows of this component, or unused */) {
@@ -629,15 +644,12 @@ inline void interp_block(const View3& f, const AxisBlock S[3], std::size_t nb, d
     const double* r11 = data + iz1 * sk + iy1 * sj;
     const double a000 = r00[o0], a001 = r00[o1], a010 = r01[o0], a011 = r01[o1];
     const double a100 = r10[o0], a101 = r10[o1], a110 = r11[o0], a111 = r11[o1];
-    // linear in x along each row
-    const double l00 = wx0 * a000 + wx1 * a001, l01 = wx0 * a010 + wx1 * a011;
-    const double l10 = wx0 * a100 + wx1 * a101, l11 = wx0 * a110 + wx1 * a111;
-    double v = wy0 * wz0 * l00;
-    v += wy1 * wz0 * l01;
-    v += wy0 * wz1 * l10;
-    v += wy1 * wz1 * l11;
-    val[b] = v;
+    val[b] = trilinear_blend(a000, a001, a010, a011, a100, a101, a110, a111, wx0, wx1, wy0, wy1,
+                             wz0, wz1);
     if constexpr (grad) {
+      // the blend's rows, linear in x (the same expressions: the compiler shares them)
+      const double l00 = wx0 * a000 + wx1 * a001, l01 = wx0 * a010 + wx1 * a011;
+      const double l10 = wx0 * a100 + wx1 * a101, l11 = wx0 * a110 + wx1 * a111;
       double gx = wy0 * wz0 * (dx0 * a000 + dx1 * a001);
       gx += wy1 * wz0 * (dx0 * a010 + dx1 * a011);
       gx += wy0 * wz1 * (dx0 * a100 + dx1 * a101);
@@ -786,21 +798,6 @@ inline UniformStencil uniform_stencil(const UniformAxis A, double x) {
   S.cw0 = g0 * (1.0 - tc);
   S.cw1 = g1 * tc;
   return S;
-}
-
-// The trilinear blend of the 8 corner values a[qz][qy][qx]: linear in x along each row, then the
-// rows weighted in y and z, in this fixed order (interp_block spells out the same sums for its
-// derivatives): every path gives the same bits.
-inline double trilinear_blend(double a000, double a001, double a010, double a011, double a100,
-                              double a101, double a110, double a111, double wx0, double wx1,
-                              double wy0, double wy1, double wz0, double wz1) {
-  const double l00 = wx0 * a000 + wx1 * a001, l01 = wx0 * a010 + wx1 * a011;
-  const double l10 = wx0 * a100 + wx1 * a101, l11 = wx0 * a110 + wx1 * a111;
-  double v = wy0 * wz0 * l00;
-  v += wy1 * wz0 * l01;
-  v += wy0 * wz1 * l10;
-  v += wy1 * wz1 * l11;
-  return v;
 }
 
 // Trilinear value from the 8 corners (rows (qz, qy), two nodes along x each): interp_block's

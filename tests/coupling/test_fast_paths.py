@@ -132,16 +132,20 @@ def test_schiller_naumann_power_accuracy():
         assert _coupling.drag_factor("schiller_naumann", r) == 0.44 * r / 24.0
 
 
-def test_exchange_counts_nonfinite_forces():
-    """A particle with a NaN velocity gets a NaN force and is counted (Coupler.last_nonfinite);
-    the others are unaffected. Exact."""
+def _uniform_flow_at_rest_particles(n: int):
+    """A 4^3-cell 1 cm box with u = 1 m/s, and n particles of 60 um at rest at its centre:
+    (coupler, (u, v, w), positions, velocities, diameters)."""
     f = np.linspace(0, 1e-2, 5)
     cp = Coupler(f, f, f, density=1.66, viscosity=2.23e-5)
     nz, ny, nx = cp.shape
-    u, v, w = np.ones((nz, ny, nx + 1)), np.zeros((nz, ny + 1, nx)), np.zeros((nz + 1, ny, nx))
-    pts = np.full((200, 3), 5e-3)
-    vel = np.zeros((200, 3))
-    d = np.full(200, 60e-6)
+    uvw = (np.ones((nz, ny, nx + 1)), np.zeros((nz, ny + 1, nx)), np.zeros((nz + 1, ny, nx)))
+    return cp, uvw, np.full((n, 3), 5e-3), np.zeros((n, 3)), np.full(n, 60e-6)
+
+
+def test_exchange_counts_nonfinite_forces():
+    """A particle with a NaN velocity gets a NaN force and is counted (Coupler.last_nonfinite);
+    the others are unaffected. Exact."""
+    cp, (u, v, w), pts, vel, d = _uniform_flow_at_rest_particles(200)
     cp.exchange(u, v, w, pts, vel, d)
     assert cp.last_nonfinite == 0
     vel[[3, 150]] = np.nan
@@ -268,13 +272,7 @@ def test_fused_uniform_exchange_bit_identical_for_1_and_2_threads():
 def test_exchange_rejects_overlapping_outputs():
     """The kernel reads and writes through restrict pointers, so the binding refuses an output
     array that shares memory with an input or with another output (ValueError, before any write)."""
-    f = np.linspace(0, 1e-2, 5)
-    cp = Coupler(f, f, f, density=1.66, viscosity=2.23e-5)
-    nz, ny, nx = cp.shape
-    u, v, w = np.ones((nz, ny, nx + 1)), np.zeros((nz, ny + 1, nx)), np.zeros((nz + 1, ny, nx))
-    pts = np.full((10, 3), 5e-3)
-    vel = np.zeros((10, 3))
-    d = np.full(10, 60e-6)
+    cp, (u, v, w), pts, vel, d = _uniform_flow_at_rest_particles(10)
     with pytest.raises(ValueError, match="overlaps an input"):
         cp.exchange_into(u, v, w, pts, vel, d, ExchangeResult(vel, np.empty(10), None, None))
     buf = np.empty((10, 3))
