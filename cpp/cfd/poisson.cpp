@@ -423,6 +423,13 @@ inline void wait_for(const std::atomic<int>& a, int s) {
 // one after the other would wait at their barriers, but with the fused pass's single trip
 // through memory. Every stage sees the values the stages run one after the other would see,
 // so the result is the same bits on any thread count.
+// Whether a level runs wavefront_slabs: several threads, a level above the threading threshold
+// with no periodic axis (ghost copies between stages), and at least two planes per slab.
+inline bool slabs(const Level& L) {
+  const int nt = omp_get_max_threads();
+  return big(L) && nt > 1 && !(L.per[0] || L.per[1] || L.per[2]) && L.nz >= 2 * nt;
+}
+
 template <class Stage>
 void wavefront_slabs(Level& L, int nstages, Stage&& stage) {
   const int nt = std::min(omp_get_max_threads(), L.nz);
@@ -458,7 +465,7 @@ void wavefront_slabs(Level& L, int nstages, Stage&& stage) {
 template <class Stage>
 void wavefront(Level& L, int nstages, bool stage_fill, Stage&& stage,
                void (*fill)(const Level&, float*)) {
-  if (!fuse_planes(L) && !(L.per[0] || L.per[1] || L.per[2]) && L.nz >= 2 * omp_get_max_threads()) {
+  if (slabs(L) && !dedicated_cores()) {
     wavefront_slabs(L, nstages, stage);
     return;
   }
@@ -943,7 +950,7 @@ SolveStats Poisson::solve(std::vector<double>& x, std::vector<double>& b, double
     };
     const int nt = omp_get_max_threads();
     std::vector<double> part(nt, 0.0);
-    if (big(L) && nt > 1 && !(L.per[0] || L.per[1] || L.per[2]) && L.nz >= 2 * nt) {
+    if (slabs(L)) {
       // one wavefront per slab of planes (see wavefront_slabs), with dedicated cores too (the
       // same partition of the sum either way); d.q summed per thread over its planes in its
       // sweep order, then over the threads in order: reproducible per thread count
