@@ -357,7 +357,8 @@ inline double now() { return cpu_now(); }
 // colour, which this half-sweep does not change: the result equals the cell-by-cell sweep).
 inline void gs_row(float* __restrict x, const float* __restrict b, const float* __restrict cx,
                    const float* __restrict cy, const float* __restrict cz,
-                   const float* __restrict id, long P0, int nx, long sy, long sz, int par) {
+                   const float* __restrict id, long P0, int nx, long sy, long sz, int par,
+                   float omega) {
   // the cells i = par, par + 2, ...: a stride-2 loop (the compiler de-interleaves the loads);
   // an updated cell reads only cells of the other colour, so the order within the row is free
   const long Q = P0 + par;
@@ -365,9 +366,10 @@ inline void gs_row(float* __restrict x, const float* __restrict b, const float* 
 #pragma omp simd
   for (int q = 0; q < m; ++q) {
     const long P = Q + 2 * q;
-    x[P] = (b[P] + cx[P] * x[P - 1] + cx[P + 1] * x[P + 1] + cy[P] * x[P - sy] +
-            cy[P + sy] * x[P + sy] + cz[P] * x[P - sz] + cz[P + sz] * x[P + sz]) *
-           id[P];
+    const float g = (b[P] + cx[P] * x[P - 1] + cx[P + 1] * x[P + 1] + cy[P] * x[P - sy] +
+                     cy[P + sy] * x[P + sy] + cz[P] * x[P - sz] + cz[P + sz] * x[P + sz]) *
+                    id[P];
+    x[P] = omega * g + (1.0f - omega) * x[P];  // over-relaxed (SOR) update, see Poisson::omega_
   }
 }
 
@@ -611,9 +613,12 @@ void Poisson::vcycle(int l) {
   float* r = L.r.data();
   const long sy = L.sy, sz = L.sz;
   const int nx = L.nx;
+  // over-relaxed sweeps (Poisson::omega_), plain Gauss-Seidel on the coarsest level (there the
+  // sweeps act as the solve)
+  const float om = l == last ? 1.0f : omega_;
   auto half = [&](int colour, int k, int j0, int j1) {
     for (int j = j0; j < j1; ++j)
-      gs_row(x, b, cx, cy, cz, id, L.index(0, j, k), nx, sy, sz, (j + k + colour) & 1);
+      gs_row(x, b, cx, cy, cz, id, L.index(0, j, k), nx, sy, sz, (j + k + colour) & 1, om);
   };
   if (l == last) {
     const double t0 = now();
@@ -636,9 +641,9 @@ void Poisson::vcycle(int l) {
   }
   const int nu = nu_;  // RB-GS sweeps before and after the coarse correction
   // Pre-smoothing leg: colours R,B nu times from x = 0, residual. The first red half-sweep
-  // from x = 0 is x = b / diag on the red cells and 0 on the black ones: one contiguous pass
-  // instead of zeroing x and sweeping (the same values: b + sum c 0 = b; at most the sign of
-  // a zero differs).
+  // from x = 0 is x = omega b / diag on the red cells and 0 on the black ones: one contiguous
+  // pass instead of zeroing x and sweeping (the same values: b + sum c 0 = b, (1 - omega) 0 = 0;
+  // at most the sign of a zero differs).
   double t0 = now();
   wavefront(L, 1 + 2 * nu, true, [&](int s, int k, int j0, int j1) {
     if (s == 0) {
@@ -649,7 +654,7 @@ void Poisson::vcycle(int l) {
         const float* __restrict ir = id + P0;
         const int par = (j + k) & 1;  // the first red cell of the row (gs_row, colour 0)
 #pragma omp simd
-        for (int i = 0; i < nx; ++i) xr[i] = ((i & 1) == par) ? br[i] * ir[i] : 0.0f;
+        for (int i = 0; i < nx; ++i) xr[i] = ((i & 1) == par) ? om * (br[i] * ir[i]) : 0.0f;
       }
     } else if (s < 2 * nu) {
       half(s & 1, k, j0, j1);
@@ -711,9 +716,21 @@ void Poisson::vcycle(int l) {
         float* __restrict xr = x + P0;
         const float* __restrict wxf = L.fpw[0].data();
         const int* __restrict pxi = px;
+        if (l == 0 && nfluid_ < static_cast<long>(L.nx) * L.ny * L.nz) {
+          // No correction in the decoupled cells (solid): an over-relaxed sweep would keep
+          // (1 - omega) of it there (plain Gauss-Seidel resets them to b = 0), and the
+          // preconditioned vector z of the outer CG must be zero in them (else CG diverges:
+          // measured on the nozzle). On coarse levels the dead cells are decoupled and those
+          // next to fluid cells are overwritten by E before each prolongation.
+          const float* __restrict mr = fmask_.data() + P0;
 #pragma omp simd
-        for (int i = 0; i < nx; ++i)
-          xr[i] += wxf[2 * i] * cr[pxi[2 * i]] + wxf[2 * i + 1] * cr[pxi[2 * i + 1]];
+          for (int i = 0; i < nx; ++i)
+            xr[i] += mr[i] * (wxf[2 * i] * cr[pxi[2 * i]] + wxf[2 * i + 1] * cr[pxi[2 * i + 1]]);
+        } else {
+#pragma omp simd
+          for (int i = 0; i < nx; ++i)
+            xr[i] += wxf[2 * i] * cr[pxi[2 * i]] + wxf[2 * i + 1] * cr[pxi[2 * i + 1]];
+        }
       }
     } else {
       half(s & 1, k, j0, j1);

@@ -15,7 +15,8 @@
 // each axis with n >= 2 cells is coarsened by 2 (down to <= 2 cells); the coarse face coefficient is the sum of the
 // fine face coefficients it covers divided by the coarsening ratio normal to the face (for a
 // uniform grid exactly the rediscretised operator A_c/d_c); restriction is P^T of the linear
-// prolongation (applied axis by axis). Smoother: red-black Gauss-Seidel, colours in the order
+// prolongation (applied axis by axis). Smoother: red-black SOR (Gauss-Seidel over-relaxed by
+// Poisson::omega_), colours in the order
 // R,B before and B,R after the coarse correction, so the V-cycle is a symmetric positive
 // definite operator and may precondition CG. Red-black order makes every sweep independent of
 // the thread count, so the whole solve is bitwise reproducible; reductions are summed per
@@ -166,6 +167,15 @@ class Poisson {
   // RB-GS sweeps before and after the coarse correction: 3 and 4 cut the iterations of the
   // default nozzle from 12 to 10 and 9 per step but not the time (measured).
   int nu_ = 2;
+  // Over-relaxation of the red-black smoothing sweeps (x <- omega x_GS + (1 - omega) x) on
+  // every level but the coarsest. With an omega somewhat above 1 red-black SOR smooths the
+  // Laplacian better than plain Gauss-Seidel (the analysis of Yavneh 1996, "On red-black SOR
+  // smoothing in multigrid", SIAM J. Sci. Comput. 17:180), at the same cost. Pre-sweeps R,B and post-sweeps
+  // B,R with the same omega keep the V-cycle symmetric (the SSOR argument), so it still
+  // preconditions CG. Measured (benchmarks/cfd/results/icofoam.md): default nozzle 2.87 -> 2.67
+  // CG iterations per solve over 15 steps from rest, flat from 1.2 to 1.3, worse from 1.4 on
+  // (1.5: 3.03); the cavities and the 1M-cell reference grid take the same iteration counts.
+  float omega_ = 1.2f;
   std::vector<double> cg_r_, cg_d_, cg_q_;
 
   void fill_periodic(int l, std::vector<double>& x);

@@ -58,10 +58,12 @@ def test_multigrid_nozzle_body_converges_like_open_box():
     """The nozzle body must not slow the multigrid down: the default nozzle's pressure system on
     a 0.37 mm grid (49 x 49 x 71, the body's thin cone walls make whole coarse cells solid),
     a smooth right-hand side, to 1e-6: at most one iteration more than the same grid without the
-    body. Measured 10 with the body and 10 without; without the extension of the coarse
-    correction into the solid coarse cells (cpp/cfd/poisson.hpp, Level::ext_cell) it took 13:
-    the prolongation blended the zero of the dead coarse cells into the fluid next to the body,
-    as if the wall held p = 0 instead of a zero gradient."""
+    body. Measured 9 with the body and 9 without (10 and 10 with plain Gauss-Seidel smoothing);
+    without the extension of the coarse correction into the solid coarse cells
+    (cpp/cfd/poisson.hpp, Level::ext_cell) it took 13: the prolongation blended the zero of the
+    dead coarse cells into the fluid next to the body, as if the wall held p = 0 instead of a
+    zero gradient. With the over-relaxed smoother, a coarse correction prolongated into the
+    solid fine cells made CG diverge (no convergence in 200 iterations; Poisson::vcycle masks it)."""
     from powderstream.case import Case
 
     case = Case.default()
