@@ -265,6 +265,25 @@ void Flow::build_flags() {
           }
         }
     (void)sc;
+    // Runs of solved faces per row of component c (the momentum sweep computes only these).
+    const int mx = g.nx + (c == 0), my = g.ny + (c == 1), mz = g.nz + (c == 2);
+    solved_ptr[c].assign(1, 0);
+    solved_runs[c].clear();
+    for (int k = 0; k < mz; ++k)
+      for (int j = 0; j < my; ++j) {
+        const std::uint8_t* f = flag[c].data() + g.index(0, j, k);
+        for (int i = 0; i < mx;) {
+          if (f[i] & kNotSolved) {
+            ++i;
+            continue;
+          }
+          const int a = i;
+          while (i < mx && !(f[i] & kNotSolved)) ++i;
+          solved_runs[c].push_back(a);
+          solved_runs[c].push_back(i);
+        }
+        solved_ptr[c].push_back(static_cast<int>(solved_runs[c].size() / 2));
+      }
   }
 }
 
@@ -565,11 +584,22 @@ POWDERSTREAM_FLAG_SELECT_SIMD void Flow::hop_component() {
       for (int j = 0; j < my; ++j) {
         const long P0 = g.index(0, j, k);
         const int jk[3] = {0, j, k};
-        if (C != 0 && jk[C] == nc) {
-          // The boundary face n of the axis (fixed, free or periodic duplicate): never solved.
-          for (int i = 0; i < mx; ++i) O[P0 + i] = U[P0 + i];
-          continue;
+        // Runs [a, b) of solved faces of the row (Flow::solved_runs); the other faces keep
+        // their value (U~ = u). Faces inside the body (a fifth of the default nozzle's grid)
+        // and the boundary faces n of the axis (fixed, free or periodic duplicate) are never
+        // solved: not computing them gives the same values.
+        const int* run = solved_runs[C].data();
+        const int q0 = solved_ptr[C][static_cast<std::size_t>(k) * my + j];
+        const int q1 = solved_ptr[C][static_cast<std::size_t>(k) * my + j + 1];
+        {
+          int prev = 0;
+          for (int q = q0; q <= q1; ++q) {
+            const int a = q < q1 ? run[2 * q] : mx;
+            for (int i = prev; i < a; ++i) O[P0 + i] = U[P0 + i];
+            if (q < q1) prev = run[2 * q + 1];
+          }
         }
+        if (q0 == q1) continue;
         {
           // (row pointers and selects of loaded values: vectorised; the loads stay inside the
           // padded array, the rows behind the first and the last one being its ghost rows)
@@ -599,21 +629,22 @@ POWDERSTREAM_FLAG_SELECT_SIMD void Flow::hop_component() {
         };
         // Interior x-range 1 <= i <= nx - 2, where the offsets do not depend on i: vectorised.
         const int i_lo = 1, i_hi = std::min(mx, g.nx - 1);
-        if (i_lo < i_hi) {
-          const std::array<long, 6> o = at(i_lo);
-          const long e0 = o[0], e1 = o[1], e2 = o[2], e3 = o[3], e4 = o[4], e5 = o[5];
+        const std::array<long, 6> o = at(i_lo);
+        const long e0 = o[0], e1 = o[1], e2 = o[2], e3 = o[3], e4 = o[4], e5 = o[5];
+        for (int q = q0; q < q1; ++q) {
+          const int a = run[2 * q], b = run[2 * q + 1];
+          const int va = std::max(a, i_lo), vb = std::min(b, i_hi);
+          if (va < vb) {
 #pragma omp simd
-          for (int i = i_lo; i < i_hi; ++i)
-            O[P0 + i] = hop_face<C, LIM>(A, F0, FN0, FS0, FN1, FS1, P0, i, j, k, e0, e1, e2, e3, e4, e5);
-        }
-        for (int i = 0; i < mx; ++i) {
-          if (i_lo < i_hi && i >= i_lo && i < i_hi) continue;
-          if (F0[i] & kNotSolved) {
-            O[P0 + i] = U[P0 + i];
-            continue;
+            for (int i = va; i < vb; ++i)
+              O[P0 + i] = hop_face<C, LIM>(A, F0, FN0, FS0, FN1, FS1, P0, i, j, k, e0, e1, e2, e3, e4, e5);
           }
-          const std::array<long, 6> o = at(i);
-          O[P0 + i] = hop_face<C, LIM>(A, F0, FN0, FS0, FN1, FS1, P0, i, j, k, o[0], o[1], o[2], o[3], o[4], o[5]);
+          // the row ends, where the second upwind offsets depend on i
+          for (int i = a; i < b; ++i) {
+            if (i >= va && i < vb) continue;
+            const std::array<long, 6> oe = at(i);
+            O[P0 + i] = hop_face<C, LIM>(A, F0, FN0, FS0, FN1, FS1, P0, i, j, k, oe[0], oe[1], oe[2], oe[3], oe[4], oe[5]);
+          }
         }
       }
   }

@@ -169,6 +169,10 @@ class Flow {
  private:
   std::vector<double> h[3], ih[3], id[3], tw[3];  // per axis, index i+1 (i = -1..n)
   std::vector<double> iap[3];  // 1 / a_P of each face [s]
+  // Per component, the runs [a, b) of solved faces of each row (j, k) of its faces (x-indices,
+  // pairs in solved_runs), those of row r = k * my + j from solved_ptr[r] to solved_ptr[r + 1]
+  // (build_flags).
+  std::vector<int> solved_runs[3], solved_ptr[3];
   double coef_dt_ = -1.0;      // dt of the current a_P and pressure coefficients
   void build_ap(double dt);
   bool active[3];  // axis with more than one cell or not periodic
