@@ -101,9 +101,15 @@ Flow::Flow(Grid grid, FlowParams p_, std::array<int, 6> sides_,
       h[a][i + 1] = A.width[i + 1];
       ih[a][i + 1] = 1.0 / A.width[i + 1];
     }
+    fwl[a].assign(na + 2, 0.0);
+    fwr[a].assign(na + 2, 0.0);
     for (int f = 0; f <= na; ++f) {
       id[a][f + 1] = 1.0 / A.cdist[f];
       tw[a][f + 1] = 0.5 * A.width[f] / A.cdist[f];  // weight of cell f at face f
+      // width-weighted mean of the two cells' body force at face f (Flow::face_forces)
+      const double hl = A.width[f], hr = A.width[f + 1];
+      fwl[a][f + 1] = hl / (hl + hr);
+      fwr[a][f + 1] = hr / (hl + hr);
     }
     active[a] = !(A.periodic && na == 1);
     if (A.periodic && na > 1 && na % 2 != 0)
@@ -372,19 +378,24 @@ void Flow::fill_ghosts(std::vector<double>* v) {
 POWDERSTREAM_FLAG_SELECT_SIMD void Flow::face_forces(double dt) {
   const double* F = force.data();
   const long cell_sy = g.nx, cell_sz = static_cast<long>(g.nx) * g.ny;
-  for (int c = 0; c < 3; ++c) {
+  const double idt = 1.0 / dt;
+  // The row (j, k) of the faces of component c. The weights of the cells behind and ahead of
+  // face f (index f + 1) average the force of the two cells by their widths,
+  // (F_l h_l + F_r h_r) / (h_l + h_r); with them and 1/dt precomputed no division is left.
+  auto row = [&](int c, int j, int k) {
     const int nc = n(c);
     const bool per = sides[2 * c] == static_cast<int>(Side::periodic);
     const long cs = c == 0 ? 1 : (c == 1 ? cell_sy : cell_sz);  // cell stride along c
     double* B = base[c].data();
     const double* U = old[c].data();
     const std::uint8_t* fl = flag[c].data();
-    const double* hc = h[c].data() + 1;
-    const int mx = g.nx + (c == 0), my = g.ny + (c == 1), mz = g.nz + (c == 2);
+    const double* wlc = fwl[c].data() + 1;
+    const double* wrc = fwr[c].data() + 1;
+    const int mx = g.nx + (c == 0);
     // One face, any position (the boundary faces f = 0, n of the axis and the row ends).
-    auto face = [&](int i, int j, int k) {
+    auto face = [&](int i) {
       const long P = g.index(i, j, k);
-      B[P] = U[P] / dt;
+      B[P] = U[P] * idt;
       if (fl[P] & kNotSolved) return;
       const int ia[3] = {i, j, k};
       const int f = ia[c];
@@ -392,53 +403,56 @@ POWDERSTREAM_FLAG_SELECT_SIMD void Flow::face_forces(double dt) {
       lo[c] = f == 0 ? (per ? nc - 1 : 0) : f - 1;
       const std::size_t cR = (static_cast<std::size_t>(k) * g.ny + j) * g.nx + i;
       const std::size_t cL = (static_cast<std::size_t>(lo[2]) * g.ny + lo[1]) * g.nx + lo[0];
-      const double hl = hc[f - 1], hr = hc[f];
-      B[P] += (F[3 * cL + c] * hl + F[3 * cR + c] * hr) / (hl + hr);
+      B[P] += F[3 * cL + c] * wlc[f] + F[3 * cR + c] * wrc[f];
     };
-#pragma omp parallel for collapse(2) schedule(static) if (parallel())
-    for (int k = 0; k < mz; ++k)
-      for (int j = 0; j < my; ++j) {
-        const int fr = c == 1 ? j : (c == 2 ? k : 1);  // the row's face index along c (c > 0)
-        if (fr == 0 || fr == nc) {
-          for (int i = 0; i < mx; ++i) face(i, j, k);
-          continue;
-        }
-        // Interior faces (1 <= f <= n-1): both cells exist, no wrap; the same arithmetic as
-        // face() as selects, so that the loop vectorises.
-        const int i0 = c == 0 ? 1 : 0, i1 = c == 0 ? g.nx : mx;
-        for (int i = 0; i < i0; ++i) face(i, j, k);
-        for (int i = i1; i < mx; ++i) face(i, j, k);
-        const long P0 = g.index(0, j, k);
-        const long C0 = (static_cast<long>(k) * g.ny + j) * g.nx;
-        // Everything the loop reads through a local (restrict) pointer or value: the shared
-        // variables of the parallel region would be reloaded in the loop (a store through Bp
-        // might alias them), and GCC would not vectorise it.
-        const double* __restrict FR = F + 3 * C0 + c;           // force of the row's cells
-        const double* __restrict FL = F + 3 * (C0 - cs) + c;    // of the cells behind (along c)
-        double* __restrict Bp = B + P0;
-        const double* __restrict Up = U + P0;
-        const std::uint8_t* __restrict fp = fl + P0;
-        const double dtl = dt;
-        if (c == 0) {
-          const double* __restrict hx = hc;
+    const int fr = c == 1 ? j : (c == 2 ? k : 1);  // the row's face index along c (c > 0)
+    if (fr == 0 || fr == nc) {
+      for (int i = 0; i < mx; ++i) face(i);
+      return;
+    }
+    // Interior faces (1 <= f <= n-1): both cells exist, no wrap; the same arithmetic as
+    // face() as selects, so that the loop vectorises.
+    const int i0 = c == 0 ? 1 : 0, i1 = c == 0 ? g.nx : mx;
+    for (int i = 0; i < i0; ++i) face(i);
+    for (int i = i1; i < mx; ++i) face(i);
+    const long P0 = g.index(0, j, k);
+    const long C0 = (static_cast<long>(k) * g.ny + j) * g.nx;
+    // Everything the loop reads through a local (restrict) pointer or value: the shared
+    // variables of the parallel region would be reloaded in the loop (a store through Bp
+    // might alias them), and GCC would not vectorise it.
+    const double* __restrict FR = F + 3 * C0 + c;         // force of the row's cells
+    const double* __restrict FL = F + 3 * (C0 - cs) + c;  // of the cells behind (along c)
+    double* __restrict Bp = B + P0;
+    const double* __restrict Up = U + P0;
+    const std::uint8_t* __restrict fp = fl + P0;
+    const double idtl = idt;
+    if (c == 0) {
+      const double *__restrict wl = wlc, *__restrict wr = wrc;
 #pragma omp simd
-          for (int i = i0; i < i1; ++i) {
-            const double hl = hx[i - 1], hr = hx[i];
-            const double fc = (FL[3 * i] * hl + FR[3 * i] * hr) / (hl + hr);
-            const double b0 = Up[i] / dtl;
-            Bp[i] = (fp[i] & kNotSolved) ? b0 : b0 + fc;
-          }
-        } else {
-          const double hl = hc[fr - 1], hr = hc[fr];
-#pragma omp simd
-          for (int i = i0; i < i1; ++i) {
-            const double fc = (FL[3 * i] * hl + FR[3 * i] * hr) / (hl + hr);
-            const double b0 = Up[i] / dtl;
-            Bp[i] = (fp[i] & kNotSolved) ? b0 : b0 + fc;
-          }
-        }
+      for (int i = i0; i < i1; ++i) {
+        const double fc = FL[3 * i] * wl[i] + FR[3 * i] * wr[i];
+        const double b0 = Up[i] * idtl;
+        Bp[i] = (fp[i] & kNotSolved) ? b0 : b0 + fc;
       }
-  }
+    } else {
+      const double wl = wlc[fr], wr = wrc[fr];
+#pragma omp simd
+      for (int i = i0; i < i1; ++i) {
+        const double fc = FL[3 * i] * wl + FR[3 * i] * wr;
+        const double b0 = Up[i] * idtl;
+        Bp[i] = (fp[i] & kNotSolved) ? b0 : b0 + fc;
+      }
+    }
+  };
+  // The three components row by row in one pass: the force array (interleaved, 24 B per cell)
+  // is read from memory once instead of once per component (the rows behind are in cache).
+#pragma omp parallel for collapse(2) schedule(static) if (parallel())
+  for (int k = 0; k <= g.nz; ++k)
+    for (int j = 0; j <= g.ny; ++j) {
+      if (k < g.nz && j < g.ny) row(0, j, k);
+      if (k < g.nz) row(1, j, k);
+      if (j < g.ny) row(2, j, k);
+    }
 }
 
 namespace {

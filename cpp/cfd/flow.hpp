@@ -168,6 +168,7 @@ class Flow {
 
  private:
   std::vector<double> h[3], ih[3], id[3], tw[3];  // per axis, index i+1 (i = -1..n)
+  std::vector<double> fwl[3], fwr[3];  // per axis, face f (index f+1): h_l/(h_l+h_r), h_r/(h_l+h_r)
   std::vector<double> iap[3];  // 1 / a_P of each face [s]
   // Per component, the runs [a, b) of solved faces of each row (j, k) of its faces (x-indices,
   // pairs in solved_runs), those of row r = k * my + j from solved_ptr[r] to solved_ptr[r + 1]
