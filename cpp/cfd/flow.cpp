@@ -275,6 +275,7 @@ void Flow::build_flags() {
     const int mx = g.nx + (c == 0), my = g.ny + (c == 1), mz = g.nz + (c == 2);
     solved_ptr[c].assign(1, 0);
     solved_runs[c].clear();
+    solved_cost[c].assign(1, 0);
     for (int k = 0; k < mz; ++k)
       for (int j = 0; j < my; ++j) {
         const std::uint8_t* f = flag[c].data() + g.index(0, j, k);
@@ -289,6 +290,11 @@ void Flow::build_flags() {
           solved_runs[c].push_back(i);
         }
         solved_ptr[c].push_back(static_cast<int>(solved_runs[c].size() / 2));
+        long solved = 0;
+        for (int q = solved_ptr[c][solved_ptr[c].size() - 2]; q < solved_ptr[c].back(); ++q)
+          solved += solved_runs[c][2 * q + 1] - solved_runs[c][2 * q];
+        // work of the row in the momentum sweep: a solved face ~16x a copied one (estimate)
+        solved_cost[c].push_back(solved_cost[c].back() + 16 * solved + mx);
       }
   }
 }
@@ -568,7 +574,7 @@ POWDERSTREAM_FLAG_SELECT_SIMD void Flow::hop_component() {
   A.s1 = stride(T1);
   A.nu = prm.nu;
   const std::uint8_t* fl = flag[C].data();
-  const int mx = g.nx + (C == 0), my = g.ny + (C == 1), mz = g.nz + (C == 2);
+  const int mx = g.nx + (C == 0), my = g.ny + (C == 1);  // row length, rows per plane
   const int nc = n(C), n0 = n(T0), n1 = n(T1);
   const bool perc = sides[2 * C] == static_cast<int>(Side::periodic);
   const bool per0 = sides[2 * T0] == static_cast<int>(Side::periodic);
@@ -593,9 +599,16 @@ POWDERSTREAM_FLAG_SELECT_SIMD void Flow::hop_component() {
     long* __restrict FS0 = FN0 + (mx + 2);
     long* __restrict FN1 = FS0 + (mx + 2);
     long* __restrict FS1 = FN1 + (mx + 2);
-#pragma omp for collapse(2) schedule(static)
-    for (int k = 0; k < mz; ++k)
-      for (int j = 0; j < my; ++j) {
+    // Contiguous blocks of rows of equal work per thread (Flow::solved_cost): with an equal
+    // number of rows the thread that holds the body (rows of copied faces) would wait for the
+    // other one. Each face's value does not depend on the split.
+    const std::vector<long>& cost = solved_cost[C];
+    const int t = omp_get_thread_num(), tn = omp_get_num_threads();
+    const long total = cost.back();
+    const long r0 = std::lower_bound(cost.begin(), cost.end(), total * t / tn) - cost.begin();
+    const long r1 = std::lower_bound(cost.begin(), cost.end(), total * (t + 1) / tn) - cost.begin();
+    for (long r = r0; r < r1; ++r) {
+        const int k = static_cast<int>(r / my), j = static_cast<int>(r % my);
         const long P0 = g.index(0, j, k);
         const int jk[3] = {0, j, k};
         // Runs [a, b) of solved faces of the row (Flow::solved_runs); the other faces keep

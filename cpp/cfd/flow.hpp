@@ -174,6 +174,7 @@ class Flow {
   // pairs in solved_runs), those of row r = k * my + j from solved_ptr[r] to solved_ptr[r + 1]
   // (build_flags).
   std::vector<int> solved_runs[3], solved_ptr[3];
+  std::vector<long> solved_cost[3];  // prefix sums of the rows' estimated sweep work
   double coef_dt_ = -1.0;      // dt of the current a_P and pressure coefficients
   void build_ap(double dt);
   bool active[3];  // axis with more than one cell or not periodic
