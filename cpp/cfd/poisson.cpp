@@ -358,7 +358,7 @@ inline double now() { return cpu_now(); }
 inline void gs_row(float* __restrict x, const float* __restrict b, const float* __restrict cx,
                    const float* __restrict cy, const float* __restrict cz,
                    const float* __restrict id, long P0, int nx, long sy, long sz, int par,
-                   float omega) {
+                   float omega, int mode) {
   // the cells i = par, par + 2, ...: a stride-2 loop (the compiler de-interleaves the loads);
   // an updated cell reads only cells of the other colour, so the order within the row is free
   const long Q = P0 + par;
@@ -369,7 +369,9 @@ inline void gs_row(float* __restrict x, const float* __restrict b, const float* 
     const float g = (b[P] + cx[P] * x[P - 1] + cx[P + 1] * x[P + 1] + cy[P] * x[P - sy] +
                      cy[P + sy] * x[P + sy] + cz[P] * x[P - sz] + cz[P + sz] * x[P + sz]) *
                     id[P];
-    x[P] = omega * g + (1.0f - omega) * x[P];  // over-relaxed (SOR) update, see Poisson::omega_
+    // mode 0: Gauss-Seidel (the coarsest level); 1: over-relaxed where the old value is 0 (no
+    // load of it); 2: over-relaxed (SOR), see Poisson::omega_
+    x[P] = mode == 0 ? g : (mode == 1 ? omega * g : omega * g + (1.0f - omega) * x[P]);
   }
 }
 
@@ -616,15 +618,23 @@ void Poisson::vcycle(int l) {
   // over-relaxed sweeps (Poisson::omega_), plain Gauss-Seidel on the coarsest level (there the
   // sweeps act as the solve)
   const float om = l == last ? 1.0f : omega_;
-  auto half = [&](int colour, int k, int j0, int j1) {
-    for (int j = j0; j < j1; ++j)
-      gs_row(x, b, cx, cy, cz, id, L.index(0, j, k), nx, sy, sz, (j + k + colour) & 1, om);
+  auto half = [&](int colour, int k, int j0, int j1, int mode) {
+    for (int j = j0; j < j1; ++j) {
+      const long P0 = L.index(0, j, k);
+      const int par = (j + k + colour) & 1;
+      if (mode == 0)
+        gs_row(x, b, cx, cy, cz, id, P0, nx, sy, sz, par, 1.0f, 0);
+      else if (mode == 1)
+        gs_row(x, b, cx, cy, cz, id, P0, nx, sy, sz, par, om, 1);
+      else
+        gs_row(x, b, cx, cy, cz, id, P0, nx, sy, sz, par, om, 2);
+    }
   };
   if (l == last) {
     const double t0 = now();
     std::fill(L.x.begin(), L.x.end(), 0.0f);
     auto sweep = [&](int colour) {
-      for (int k = 0; k < L.nz; ++k) half(colour, k, 0, L.ny);
+      for (int k = 0; k < L.nz; ++k) half(colour, k, 0, L.ny, 0);
       fill_periodic_f(l, L.x);
     };
     for (int s = 0; s < coarse_sweeps_; ++s) {
@@ -657,7 +667,9 @@ void Poisson::vcycle(int l) {
         for (int i = 0; i < nx; ++i) xr[i] = ((i & 1) == par) ? om * (br[i] * ir[i]) : 0.0f;
       }
     } else if (s < 2 * nu) {
-      half(s & 1, k, j0, j1);
+      // the first black half-sweep starts from x = 0 on black (stage 0): omega g exactly,
+      // without loading the old value
+      half(s & 1, k, j0, j1, s == 1 ? 1 : 2);
     } else {
       for (int j = j0; j < j1; ++j) residual_row(x, b, cx, cy, cz, dg, r, L.index(0, j, k), nx, sy, sz);
     }
@@ -733,7 +745,7 @@ void Poisson::vcycle(int l) {
         }
       }
     } else {
-      half(s & 1, k, j0, j1);
+      half(s & 1, k, j0, j1, 2);
     }
   }, fill_f);
   times.smooth += now() - t0;
