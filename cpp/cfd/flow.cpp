@@ -343,8 +343,8 @@ void Flow::set_wall_velocity(int side, std::array<double, 3> v) {
 
 void Flow::finalize_fixed() { fill_ghosts(vel); }
 
-void Flow::fill_ghosts(std::vector<double>* v) {
-  for (int a = 0; a < 3; ++a) {
+void Flow::fill_ghosts(std::vector<double>* v, bool x_sides) {
+  for (int a = x_sides ? 0 : 1; a < 3; ++a) {
     const int na = n(a);
     const int b1 = inner_axis(a), b2 = outer_axis(a);
     const Side slo = static_cast<Side>(sides[2 * a]), shi = static_cast<Side>(sides[2 * a + 1]);
@@ -867,6 +867,8 @@ POWDERSTREAM_FLAG_SELECT_SIMD void Flow::correct(const std::vector<double>& ph_i
     const double* IA = iap[c].data();
     const int mx = g.nx + (c == 0), my = g.ny + (c == 1), mz = g.nz + (c == 2);
     const bool stats = guard != nullptr;
+    const Side sx_lo = static_cast<Side>(sides[0]), sx_hi = static_cast<Side>(sides[1]);
+    const double wx_lo = wall_vel[0][c], wx_hi = wall_vel[1][c];
     // max is order independent and the count exact: the same figures on any thread count
 #pragma omp parallel for collapse(2) schedule(static) reduction(max : vmax, dmax) reduction(+ : nbad) if (parallel())
     for (int k = 0; k < mz; ++k)
@@ -910,6 +912,21 @@ POWDERSTREAM_FLAG_SELECT_SIMD void Flow::correct(const std::vector<double>& ph_i
           dmax = std::max(dmax, dm);
           nbad += bad;
         }
+        // The row's ghost values beyond the x sides, as fill_ghosts sets them, while the row is
+        // in cache (done from fill_ghosts, the x sides touch two cache lines of every row of the
+        // grid: most of its time). The y and z sides follow in fill_ghosts; they overwrite what
+        // the x rule would give in their ghost rows, so the field is the same.
+        if (sx_lo == Side::periodic) {
+          Ur[-1] = Ur[g.nx - 1];
+          Ur[g.nx] = Ur[0];
+        } else if (c == 0) {
+          if (sx_lo == Side::wall) Ur[0] = wx_lo;
+          if (sx_hi == Side::wall) Ur[g.nx] = wx_hi;
+          Ur[-1] = Ur[0];
+        } else {
+          Ur[-1] = sx_lo == Side::wall ? 2.0 * wx_lo - Ur[0] : Ur[0];
+          Ur[g.nx] = sx_hi == Side::wall ? 2.0 * wx_hi - Ur[g.nx - 1] : Ur[g.nx - 1];
+        }
       }
   }
   if (guard) {
@@ -918,7 +935,7 @@ POWDERSTREAM_FLAG_SELECT_SIMD void Flow::correct(const std::vector<double>& ph_i
     guard->nbad = nbad;
   }
   const double tg = cpu_now();
-  fill_ghosts(vel);  // periodic duplicates and ghost layers
+  fill_ghosts(vel, false);  // periodic duplicates and ghost layers (the x sides: above)
   times.ghosts += cpu_now() - tg;
 }
 

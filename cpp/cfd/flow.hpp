@@ -180,7 +180,9 @@ class Flow {
   bool active[3];  // axis with more than one cell or not periodic
   void build_flags();
   void build_poisson();
-  void fill_ghosts(std::vector<double>* v);
+  // Ghost layers and periodic duplicates of the velocity; x_sides = false leaves the x sides
+  // out (Flow::correct sets them row by row).
+  void fill_ghosts(std::vector<double>* v, bool x_sides = true);
   void face_forces(double dt);
   void hop(double dt);
   template <int C, bool LIM>
