@@ -279,6 +279,7 @@ void Flow::build_flags() {
     for (int k = 0; k < mz; ++k)
       for (int j = 0; j < my; ++j) {
         const std::uint8_t* f = flag[c].data() + g.index(0, j, k);
+        long solved = 0;
         for (int i = 0; i < mx;) {
           if (f[i] & kNotSolved) {
             ++i;
@@ -288,11 +289,9 @@ void Flow::build_flags() {
           while (i < mx && !(f[i] & kNotSolved)) ++i;
           solved_runs[c].push_back(a);
           solved_runs[c].push_back(i);
+          solved += i - a;
         }
         solved_ptr[c].push_back(static_cast<int>(solved_runs[c].size() / 2));
-        long solved = 0;
-        for (int q = solved_ptr[c][solved_ptr[c].size() - 2]; q < solved_ptr[c].back(); ++q)
-          solved += solved_runs[c][2 * q + 1] - solved_runs[c][2 * q];
         // work of the row in the momentum sweep: a solved face ~16x a copied one (estimate)
         solved_cost[c].push_back(solved_cost[c].back() + 16 * solved + mx);
       }
@@ -343,6 +342,27 @@ void Flow::set_wall_velocity(int side, std::array<double, 3> v) {
 
 void Flow::finalize_fixed() { fill_ghosts(vel); }
 
+// The ghost values of one row (along x) of component c beyond the two x sides; row points at
+// the row's index 0, the ghosts are row[-1] and row[nx] (for u, row[nx] is face n). The rule
+// of fill_ghosts for the sides normal to x, also applied row by row in Flow::correct.
+inline void Flow::x_side_ghosts(double* row, int c) const {
+  const Side lo = static_cast<Side>(sides[0]), hi = static_cast<Side>(sides[1]);
+  const int nx = g.nx;
+  const double wlo = wall_vel[0][c], whi = wall_vel[1][c];
+  if (lo == Side::periodic) {
+    row[-1] = row[nx - 1];
+    row[nx] = row[0];
+  } else if (c == 0) {
+    // normal component: faces 0 and n are boundary faces (slot n is face n)
+    if (lo == Side::wall) row[0] = wlo;
+    if (hi == Side::wall) row[nx] = whi;
+    row[-1] = row[0];
+  } else {
+    row[-1] = lo == Side::wall ? 2.0 * wlo - row[0] : row[0];
+    row[nx] = hi == Side::wall ? 2.0 * whi - row[nx - 1] : row[nx - 1];
+  }
+}
+
 void Flow::fill_ghosts(std::vector<double>* v, bool x_sides) {
   for (int a = x_sides ? 0 : 1; a < 3; ++a) {
     const int na = n(a);
@@ -357,6 +377,11 @@ void Flow::fill_ghosts(std::vector<double>* v, bool x_sides) {
           int I[3];
           I[b1] = r;
           I[b2] = q;
+          if (a == 0) {
+            I[0] = 0;
+            x_side_ghosts(x + g.index(I[0], I[1], I[2]), c);
+            continue;
+          }
           auto at = [&](int ia) {
             I[a] = ia;
             return g.index(I[0], I[1], I[2]);
@@ -608,72 +633,72 @@ POWDERSTREAM_FLAG_SELECT_SIMD void Flow::hop_component() {
     const long r0 = std::lower_bound(cost.begin(), cost.end(), total * t / tn) - cost.begin();
     const long r1 = std::lower_bound(cost.begin(), cost.end(), total * (t + 1) / tn) - cost.begin();
     for (long r = r0; r < r1; ++r) {
-        const int k = static_cast<int>(r / my), j = static_cast<int>(r % my);
-        const long P0 = g.index(0, j, k);
-        const int jk[3] = {0, j, k};
-        // Runs [a, b) of solved faces of the row (Flow::solved_runs); the other faces keep
-        // their value (U~ = u). Faces inside the body (a fifth of the default nozzle's grid)
-        // and the boundary faces n of the axis (fixed, free or periodic duplicate) are never
-        // solved: not computing them gives the same values.
-        const int* run = solved_runs[C].data();
-        const int q0 = solved_ptr[C][static_cast<std::size_t>(k) * my + j];
-        const int q1 = solved_ptr[C][static_cast<std::size_t>(k) * my + j + 1];
-        {
-          int prev = 0;
-          for (int q = q0; q <= q1; ++q) {
-            const int a = q < q1 ? run[2 * q] : mx;
-            for (int i = prev; i < a; ++i) O[P0 + i] = U[P0 + i];
-            if (q < q1) prev = run[2 * q + 1];
-          }
-        }
-        if (q0 == q1) continue;
-        {
-          // (row pointers and selects of loaded values: vectorised; the loads stay inside the
-          // padded array, the rows behind the first and the last one being its ghost rows)
-          const std::uint8_t* __restrict f0 = fl + P0;
-          const std::uint8_t* __restrict fn0 = fl + P0 + s0;
-          const std::uint8_t* __restrict fs0 = fl + P0 - s0;
-          const std::uint8_t* __restrict fn1 = fl + P0 + s1;
-          const std::uint8_t* __restrict fs1 = fl + P0 - s1;
-          const int jt0 = jk[T0], jt1 = jk[T1];
-#pragma omp simd
-          for (int i = 0; i < mx; ++i) {
-            const int a0 = T0 == 0 ? i : jt0, a1 = T1 == 0 ? i : jt1;
-            const long vn0 = fn0[i], vs0 = fs0[i], vn1 = fn1[i], vs1 = fs1[i];
-            F0[i] = f0[i];
-            FN0[i] = (a0 + 2 <= n0) ? vn0 : 0;
-            FS0[i] = (a0 - 2 >= -1) ? vs0 : 0;
-            FN1[i] = (a1 + 2 <= n1) ? vn1 : 0;
-            FS1[i] = (a1 - 2 >= -1) ? vs1 : 0;
-          }
-        }
-        auto at = [&](int i) {
-          const int ic = C == 0 ? i : jk[C];
-          const int a0 = T0 == 0 ? i : jk[T0], a1 = T1 == 0 ? i : jk[T1];
-          return std::array<long, 6>{second(ic, nc, sc, perc, 1), second(ic, nc, sc, perc, -1),
-                                     second(a0, n0, s0, per0, 1), second(a0, n0, s0, per0, -1),
-                                     second(a1, n1, s1, per1, 1), second(a1, n1, s1, per1, -1)};
-        };
-        // Interior x-range 1 <= i <= nx - 2, where the offsets do not depend on i: vectorised.
-        const int i_lo = 1, i_hi = std::min(mx, g.nx - 1);
-        const std::array<long, 6> o = at(i_lo);
-        const long e0 = o[0], e1 = o[1], e2 = o[2], e3 = o[3], e4 = o[4], e5 = o[5];
-        for (int q = q0; q < q1; ++q) {
-          const int a = run[2 * q], b = run[2 * q + 1];
-          const int va = std::max(a, i_lo), vb = std::min(b, i_hi);
-          if (va < vb) {
-#pragma omp simd
-            for (int i = va; i < vb; ++i)
-              O[P0 + i] = hop_face<C, LIM>(A, F0, FN0, FS0, FN1, FS1, P0, i, j, k, e0, e1, e2, e3, e4, e5);
-          }
-          // the row ends, where the second upwind offsets depend on i
-          for (int i = a; i < b; ++i) {
-            if (i >= va && i < vb) continue;
-            const std::array<long, 6> oe = at(i);
-            O[P0 + i] = hop_face<C, LIM>(A, F0, FN0, FS0, FN1, FS1, P0, i, j, k, oe[0], oe[1], oe[2], oe[3], oe[4], oe[5]);
-          }
+      const int k = static_cast<int>(r / my), j = static_cast<int>(r % my);
+      const long P0 = g.index(0, j, k);
+      const int jk[3] = {0, j, k};
+      // Runs [a, b) of solved faces of the row (Flow::solved_runs); the other faces keep
+      // their value (U~ = u). Faces inside the body (a fifth of the default nozzle's grid)
+      // and the boundary faces n of the axis (fixed, free or periodic duplicate) are never
+      // solved: not computing them gives the same values.
+      const int* run = solved_runs[C].data();
+      const int q0 = solved_ptr[C][static_cast<std::size_t>(k) * my + j];
+      const int q1 = solved_ptr[C][static_cast<std::size_t>(k) * my + j + 1];
+      {
+        int prev = 0;
+        for (int q = q0; q <= q1; ++q) {
+          const int a = q < q1 ? run[2 * q] : mx;
+          for (int i = prev; i < a; ++i) O[P0 + i] = U[P0 + i];
+          if (q < q1) prev = run[2 * q + 1];
         }
       }
+      if (q0 == q1) continue;
+      {
+        // (row pointers and selects of loaded values: vectorised; the loads stay inside the
+        // padded array, the rows behind the first and the last one being its ghost rows)
+        const std::uint8_t* __restrict f0 = fl + P0;
+        const std::uint8_t* __restrict fn0 = fl + P0 + s0;
+        const std::uint8_t* __restrict fs0 = fl + P0 - s0;
+        const std::uint8_t* __restrict fn1 = fl + P0 + s1;
+        const std::uint8_t* __restrict fs1 = fl + P0 - s1;
+        const int jt0 = jk[T0], jt1 = jk[T1];
+#pragma omp simd
+        for (int i = 0; i < mx; ++i) {
+          const int a0 = T0 == 0 ? i : jt0, a1 = T1 == 0 ? i : jt1;
+          const long vn0 = fn0[i], vs0 = fs0[i], vn1 = fn1[i], vs1 = fs1[i];
+          F0[i] = f0[i];
+          FN0[i] = (a0 + 2 <= n0) ? vn0 : 0;
+          FS0[i] = (a0 - 2 >= -1) ? vs0 : 0;
+          FN1[i] = (a1 + 2 <= n1) ? vn1 : 0;
+          FS1[i] = (a1 - 2 >= -1) ? vs1 : 0;
+        }
+      }
+      auto at = [&](int i) {
+        const int ic = C == 0 ? i : jk[C];
+        const int a0 = T0 == 0 ? i : jk[T0], a1 = T1 == 0 ? i : jk[T1];
+        return std::array<long, 6>{second(ic, nc, sc, perc, 1), second(ic, nc, sc, perc, -1),
+                                   second(a0, n0, s0, per0, 1), second(a0, n0, s0, per0, -1),
+                                   second(a1, n1, s1, per1, 1), second(a1, n1, s1, per1, -1)};
+      };
+      // Interior x-range 1 <= i <= nx - 2, where the offsets do not depend on i: vectorised.
+      const int i_lo = 1, i_hi = std::min(mx, g.nx - 1);
+      const std::array<long, 6> o = at(i_lo);
+      const long e0 = o[0], e1 = o[1], e2 = o[2], e3 = o[3], e4 = o[4], e5 = o[5];
+      for (int q = q0; q < q1; ++q) {
+        const int a = run[2 * q], b = run[2 * q + 1];
+        const int va = std::max(a, i_lo), vb = std::min(b, i_hi);
+        if (va < vb) {
+#pragma omp simd
+          for (int i = va; i < vb; ++i)
+            O[P0 + i] = hop_face<C, LIM>(A, F0, FN0, FS0, FN1, FS1, P0, i, j, k, e0, e1, e2, e3, e4, e5);
+        }
+        // the row ends, where the second upwind offsets depend on i
+        for (int i = a; i < b; ++i) {
+          if (i >= va && i < vb) continue;
+          const std::array<long, 6> oe = at(i);
+          O[P0 + i] = hop_face<C, LIM>(A, F0, FN0, FS0, FN1, FS1, P0, i, j, k, oe[0], oe[1], oe[2], oe[3], oe[4], oe[5]);
+        }
+      }
+    }
   }
 }
 
@@ -867,8 +892,6 @@ POWDERSTREAM_FLAG_SELECT_SIMD void Flow::correct(const std::vector<double>& ph_i
     const double* IA = iap[c].data();
     const int mx = g.nx + (c == 0), my = g.ny + (c == 1), mz = g.nz + (c == 2);
     const bool stats = guard != nullptr;
-    const Side sx_lo = static_cast<Side>(sides[0]), sx_hi = static_cast<Side>(sides[1]);
-    const double wx_lo = wall_vel[0][c], wx_hi = wall_vel[1][c];
     // max is order independent and the count exact: the same figures on any thread count
 #pragma omp parallel for collapse(2) schedule(static) reduction(max : vmax, dmax) reduction(+ : nbad) if (parallel())
     for (int k = 0; k < mz; ++k)
@@ -916,17 +939,7 @@ POWDERSTREAM_FLAG_SELECT_SIMD void Flow::correct(const std::vector<double>& ph_i
         // in cache (done from fill_ghosts, the x sides touch two cache lines of every row of the
         // grid: most of its time). The y and z sides follow in fill_ghosts; they overwrite what
         // the x rule would give in their ghost rows, so the field is the same.
-        if (sx_lo == Side::periodic) {
-          Ur[-1] = Ur[g.nx - 1];
-          Ur[g.nx] = Ur[0];
-        } else if (c == 0) {
-          if (sx_lo == Side::wall) Ur[0] = wx_lo;
-          if (sx_hi == Side::wall) Ur[g.nx] = wx_hi;
-          Ur[-1] = Ur[0];
-        } else {
-          Ur[-1] = sx_lo == Side::wall ? 2.0 * wx_lo - Ur[0] : Ur[0];
-          Ur[g.nx] = sx_hi == Side::wall ? 2.0 * wx_hi - Ur[g.nx - 1] : Ur[g.nx - 1];
-        }
+        x_side_ghosts(U + P0, c);
       }
   }
   if (guard) {

@@ -183,6 +183,7 @@ class Flow {
   // Ghost layers and periodic duplicates of the velocity; x_sides = false leaves the x sides
   // out (Flow::correct sets them row by row).
   void fill_ghosts(std::vector<double>* v, bool x_sides = true);
+  void x_side_ghosts(double* row, int c) const;
   void face_forces(double dt);
   void hop(double dt);
   template <int C, bool LIM>

@@ -355,10 +355,13 @@ inline double now() { return cpu_now(); }
 // (i + par) even are updated. Computed over whole chunks of the row into a buffer, then
 // selected, so that both loops vectorise (an updated cell reads only cells of the other
 // colour, which this half-sweep does not change: the result equals the cell-by-cell sweep).
+// MODE 0: Gauss-Seidel (the coarsest level); 1: over-relaxed where the old value is 0 (no load
+// of it); 2: over-relaxed (SOR), see Poisson::omega_.
+template <int MODE>
 inline void gs_row(float* __restrict x, const float* __restrict b, const float* __restrict cx,
                    const float* __restrict cy, const float* __restrict cz,
                    const float* __restrict id, long P0, int nx, long sy, long sz, int par,
-                   float omega, int mode) {
+                   float omega) {
   // the cells i = par, par + 2, ...: a stride-2 loop (the compiler de-interleaves the loads);
   // an updated cell reads only cells of the other colour, so the order within the row is free
   const long Q = P0 + par;
@@ -369,9 +372,12 @@ inline void gs_row(float* __restrict x, const float* __restrict b, const float* 
     const float g = (b[P] + cx[P] * x[P - 1] + cx[P + 1] * x[P + 1] + cy[P] * x[P - sy] +
                      cy[P + sy] * x[P + sy] + cz[P] * x[P - sz] + cz[P + sz] * x[P + sz]) *
                     id[P];
-    // mode 0: Gauss-Seidel (the coarsest level); 1: over-relaxed where the old value is 0 (no
-    // load of it); 2: over-relaxed (SOR), see Poisson::omega_
-    x[P] = mode == 0 ? g : (mode == 1 ? omega * g : omega * g + (1.0f - omega) * x[P]);
+    if constexpr (MODE == 0)
+      x[P] = g;
+    else if constexpr (MODE == 1)
+      x[P] = omega * g;
+    else
+      x[P] = omega * g + (1.0f - omega) * x[P];
   }
 }
 
@@ -623,11 +629,11 @@ void Poisson::vcycle(int l) {
       const long P0 = L.index(0, j, k);
       const int par = (j + k + colour) & 1;
       if (mode == 0)
-        gs_row(x, b, cx, cy, cz, id, P0, nx, sy, sz, par, 1.0f, 0);
+        gs_row<0>(x, b, cx, cy, cz, id, P0, nx, sy, sz, par, om);
       else if (mode == 1)
-        gs_row(x, b, cx, cy, cz, id, P0, nx, sy, sz, par, om, 1);
+        gs_row<1>(x, b, cx, cy, cz, id, P0, nx, sy, sz, par, om);
       else
-        gs_row(x, b, cx, cy, cz, id, P0, nx, sy, sz, par, om, 2);
+        gs_row<2>(x, b, cx, cy, cz, id, P0, nx, sy, sz, par, om);
     }
   };
   if (l == last) {
