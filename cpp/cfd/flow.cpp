@@ -9,6 +9,7 @@
 #include <cmath>
 #include <cstring>
 #include <sstream>
+#include <type_traits>
 
 // Loops that select between double values by a one-byte face flag: GCC 12 vectorises them only
 // with 512-bit vectors ("no vectype" at its default width of 256 bits on AVX-512 CPUs, checked
@@ -275,6 +276,25 @@ void Flow::build_flags() {
     const int mx = g.nx + (c == 0), my = g.ny + (c == 1), mz = g.nz + (c == 2);
     solved_ptr[c].assign(1, 0);
     solved_runs[c].clear();
+    solved_plain[c].clear();
+    // The flags hop_face reads for a solved face P (see hop_tangential): its own mirror bits,
+    // and per tangential axis the bit toward it of the face behind its N (S) neighbour where
+    // that second neighbour lies in the grid (the same conditions as the sweep's row buffers).
+    const std::uint8_t kMir = kMirT0Lo | kMirT0Hi | kMirT1Lo | kMirT1Hi;
+    auto plain_face = [&](int i, int j, int k) {
+      const int ia[3] = {i, j, k};
+      const long P = g.index(i, j, k);
+      if (flag[c][P] & kMir) return false;
+      const int ts[2] = {t0, t1};
+      for (int q = 0; q < 2; ++q) {
+        const int t = ts[q];
+        const long st = stride(t);
+        const std::uint8_t mhi = q == 0 ? kMirT0Hi : kMirT1Hi, mlo = q == 0 ? kMirT0Lo : kMirT1Lo;
+        if (ia[t] + 2 <= n(t) && (flag[c][P + st] & mhi)) return false;
+        if (ia[t] - 2 >= -1 && (flag[c][P - st] & mlo)) return false;
+      }
+      return true;
+    };
     solved_cost[c].assign(1, 0);
     for (int k = 0; k < mz; ++k)
       for (int j = 0; j < my; ++j) {
@@ -286,9 +306,14 @@ void Flow::build_flags() {
             continue;
           }
           const int a = i;
-          while (i < mx && !(f[i] & kNotSolved)) ++i;
+          bool plain = true;
+          while (i < mx && !(f[i] & kNotSolved)) {
+            plain = plain && plain_face(i, j, k);
+            ++i;
+          }
           solved_runs[c].push_back(a);
           solved_runs[c].push_back(i);
+          solved_plain[c].push_back(plain ? 1 : 0);
           solved += i - a;
         }
         solved_ptr[c].push_back(static_cast<int>(solved_runs[c].size() / 2));
@@ -534,7 +559,9 @@ inline __attribute__((always_inline)) void hop_tangential(
 // The face kernel of component C at x-index i of the row (j, k) starting at P0; the second
 // upwind offsets oEE/oWW (along C) and oNN0/oSS0, oNN1/oSS1 (along the tangential axes
 // T0 = (C+1)%3, T1 = (C+2)%3) are those of this x-index.
-template <int C, bool LIM>
+// PLAIN: a face of a plain run (Flow::solved_plain): no flag is read (all its mirror
+// conditions are false), and the face is solved (no select of the old value); the same values.
+template <int C, bool LIM, bool PLAIN>
 inline __attribute__((always_inline)) double hop_face(
     const HopArgs& A, const long* __restrict F0, const long* __restrict FN0,
     const long* __restrict FS0, const long* __restrict FN1, const long* __restrict FS1, long P0,
@@ -542,7 +569,7 @@ inline __attribute__((always_inline)) double hop_face(
   constexpr int T0 = (C + 1) % 3, T1 = (C + 2) % 3;
   const double* __restrict U = A.U;
   const long P = P0 + i;
-  const long f = F0[i];
+  const long f = PLAIN ? 0 : F0[i];
   const int ic = C == 0 ? i : (C == 1 ? j : k);
   const int j0 = T0 == 0 ? i : (T0 == 1 ? j : k);
   const int j1 = T1 == 0 ? i : (T1 == 1 ? j : k);
@@ -563,13 +590,16 @@ inline __attribute__((always_inline)) double hop_face(
   }
   double off = (uE * A.ihc[ic] + uW * A.ihc[ic - 1]) * idc;
   const double tc = A.twc[ic];
-  hop_tangential<LIM>(U, A.V0, P, sc, A.s0, f, FN0[i], FS0[i], kMirT0Hi, kMirT0Lo, oNN0, oSS0, uP,
+  hop_tangential<LIM>(U, A.V0, P, sc, A.s0, f, PLAIN ? 0 : FN0[i], PLAIN ? 0 : FS0[i], kMirT0Hi,
+                      kMirT0Lo, oNN0, oSS0, uP,
                       tc, A.twt0[j0 + 1], A.twt0[j0], A.iht0[j0], A.idt0[j0 + 1], A.idt0[j0], conv,
                       off);
-  hop_tangential<LIM>(U, A.V1, P, sc, A.s1, f, FN1[i], FS1[i], kMirT1Hi, kMirT1Lo, oNN1, oSS1, uP,
+  hop_tangential<LIM>(U, A.V1, P, sc, A.s1, f, PLAIN ? 0 : FN1[i], PLAIN ? 0 : FS1[i], kMirT1Hi,
+                      kMirT1Lo, oNN1, oSS1, uP,
                       tc, A.twt1[j1 + 1], A.twt1[j1], A.iht1[j1], A.idt1[j1 + 1], A.idt1[j1], conv,
                       off);
   const double res = (A.B[P] + A.nu * off - conv) * A.IA[P];
+  if constexpr (PLAIN) return res;
   return (f & static_cast<long>(kNotSolved)) ? U[P] : res;
 }
 }  // namespace
@@ -652,7 +682,10 @@ POWDERSTREAM_FLAG_SELECT_SIMD void Flow::hop_component() {
         }
       }
       if (q0 == q1) continue;
-      {
+      const std::uint8_t* plain = solved_plain[C].data();
+      bool any_full = false;
+      for (int q = q0; q < q1; ++q) any_full = any_full || !plain[q];
+      if (any_full) {
         // (row pointers and selects of loaded values: vectorised; the loads stay inside the
         // padded array, the rows behind the first and the last one being its ghost rows)
         const std::uint8_t* __restrict f0 = fl + P0;
@@ -683,20 +716,27 @@ POWDERSTREAM_FLAG_SELECT_SIMD void Flow::hop_component() {
       const int i_lo = 1, i_hi = std::min(mx, g.nx - 1);
       const std::array<long, 6> o = at(i_lo);
       const long e0 = o[0], e1 = o[1], e2 = o[2], e3 = o[3], e4 = o[4], e5 = o[5];
-      for (int q = q0; q < q1; ++q) {
-        const int a = run[2 * q], b = run[2 * q + 1];
+      // The faces [a, b) of one run, by the kernel with (PL = false) or without flags.
+      auto run_faces = [&](auto plain_kernel, int a, int b) {
+        constexpr bool PL = decltype(plain_kernel)::value;
         const int va = std::max(a, i_lo), vb = std::min(b, i_hi);
         if (va < vb) {
 #pragma omp simd
           for (int i = va; i < vb; ++i)
-            O[P0 + i] = hop_face<C, LIM>(A, F0, FN0, FS0, FN1, FS1, P0, i, j, k, e0, e1, e2, e3, e4, e5);
+            O[P0 + i] = hop_face<C, LIM, PL>(A, F0, FN0, FS0, FN1, FS1, P0, i, j, k, e0, e1, e2, e3, e4, e5);
         }
         // the row ends, where the second upwind offsets depend on i
         for (int i = a; i < b; ++i) {
           if (i >= va && i < vb) continue;
           const std::array<long, 6> oe = at(i);
-          O[P0 + i] = hop_face<C, LIM>(A, F0, FN0, FS0, FN1, FS1, P0, i, j, k, oe[0], oe[1], oe[2], oe[3], oe[4], oe[5]);
+          O[P0 + i] = hop_face<C, LIM, PL>(A, F0, FN0, FS0, FN1, FS1, P0, i, j, k, oe[0], oe[1], oe[2], oe[3], oe[4], oe[5]);
         }
+      };
+      for (int q = q0; q < q1; ++q) {
+        if (plain[q])
+          run_faces(std::true_type{}, run[2 * q], run[2 * q + 1]);
+        else
+          run_faces(std::false_type{}, run[2 * q], run[2 * q + 1]);
       }
     }
   }

@@ -174,6 +174,10 @@ class Flow {
   // pairs in solved_runs), those of row r = k * my + j from solved_ptr[r] to solved_ptr[r + 1]
   // (build_flags).
   std::vector<int> solved_runs[3], solved_ptr[3];
+  // Per run: 1 when no mirror rule applies to any of its faces (none of the run's faces has a
+  // mirror bit, nor do the faces behind its tangential neighbours toward them): the sweep then
+  // takes the kernel without flags (hop_face<.., PLAIN>), which gives the same values.
+  std::vector<std::uint8_t> solved_plain[3];
   std::vector<long> solved_cost[3];  // prefix sums of the rows' estimated sweep work
   double coef_dt_ = -1.0;      // dt of the current a_P and pressure coefficients
   void build_ap(double dt);
