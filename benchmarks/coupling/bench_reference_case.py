@@ -113,7 +113,7 @@ def measure(case: Case, fill: float, window: float, threads: int, label: str, co
                             "pressure_iterations": its,
                             "continuity_after_mapping": xfer.get("relative_after")}
             flow.time = 0.0  # as CoupledSimulation.start_gas: the coupled clock starts with the powder
-            flow.body_force[...] = 0.0
+            flow.clear_body_force()
         else:
             sim.start_gas()
             rec["start"] = {"case_grid_steps": sim.steady_info.get("steps")}

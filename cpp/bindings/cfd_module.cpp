@@ -96,6 +96,7 @@ NB_MODULE(_cfd, m) {
       .def("divergence", [](const Flow& f) { return f.divergence(); })
       .def_rw("time", &Flow::time)
       .def_rw("steps", &Flow::steps)
+      .def_rw("force_on", &Flow::force_on, "whether the body force array is applied (Flow::force_on)")
       .def_prop_ro("params", [](const Flow& f) { return f.prm; })
       .def("set_params",
            [](Flow& f, FlowParams p) {

@@ -514,7 +514,10 @@ POWDERSTREAM_FLAG_SELECT_SIMD void Flow::face_forces(double dt) {
 namespace {
 // Everything the momentum sweep of one component reads (see Flow::hop).
 struct HopArgs {
+  // B[P] * bs is u^n/dt + f at face P: the face-force array with bs = 1, or without a body
+  // force (Flow::force_on false) u^n itself with bs = 1/dt (the product face_forces would form)
   const double *U, *V0, *V1, *B, *IA;
+  double bs;
   double* O;
   const double *ihc, *idc, *twc;
   const double *iht0, *iht1, *idt0, *idt1, *twt0, *twt1;
@@ -598,7 +601,7 @@ inline __attribute__((always_inline)) double hop_face(
                       kMirT1Lo, oNN1, oSS1, uP,
                       tc, A.twt1[j1 + 1], A.twt1[j1], A.iht1[j1], A.idt1[j1 + 1], A.idt1[j1], conv,
                       off);
-  const double res = (A.B[P] + A.nu * off - conv) * A.IA[P];
+  const double res = (A.B[P] * A.bs + A.nu * off - conv) * A.IA[P];
   if constexpr (PLAIN) return res;
   return (f & static_cast<long>(kNotSolved)) ? U[P] : res;
 }
@@ -612,7 +615,8 @@ POWDERSTREAM_FLAG_SELECT_SIMD void Flow::hop_component() {
   A.U = vel[C].data();
   A.V0 = vel[T0].data();
   A.V1 = vel[T1].data();
-  A.B = base[C].data();
+  A.B = force_on ? base[C].data() : old[C].data();
+  A.bs = force_on ? 1.0 : hop_idt_;
   A.IA = iap[C].data();
   A.O = til[C].data();
   A.ihc = ih[C].data() + 1;
@@ -771,7 +775,7 @@ void Flow::for_free_side(int a, int side, F&& f) {
 // the x-ends of a row, where the second upwind neighbours may fall outside the grid, run the
 // same kernel with their own offsets.
 void Flow::hop(double dt) {
-  (void)dt;
+  hop_idt_ = 1.0 / dt;  // the product of face_forces (u^n * (1/dt)), for force_on false
   const bool lim = prm.convection == kLimited;
   if (lim) {
     hop_component<0, true>();
@@ -1071,7 +1075,7 @@ StepInfo Flow::step(double dt_in) {
   set_current_dt(dt);
   times.boundary += cpu_now() - tp;
   tp = cpu_now();
-  face_forces(dt);
+  if (force_on) face_forces(dt);
   times.forces += cpu_now() - tp;
   auto restore = [&]() {
     for (int c = 0; c < 3; ++c) vel[c] = old[c];

@@ -153,6 +153,11 @@ class Flow {
   std::vector<double> p_prev;
   double dt_prev = 0.0;
   std::vector<double> force;    // (nz, ny, nx, 3) cell-centred body force [m/s^2]
+  // Whether `force` is applied. Off, the step skips the face-force pass (u^n/dt + f at every
+  // face: 3-4 % of a gas-only step) and the momentum sweep takes u^n/dt from u^n itself. The
+  // Python FlowSolver turns it off for a new solver and on as soon as the force array is handed
+  // out for writing (FlowSolver.body_force); on by default here.
+  bool force_on = true;
   std::vector<std::uint8_t> solid;  // padded
   std::vector<std::uint8_t> flag[3];
   Poisson poisson;
@@ -180,6 +185,7 @@ class Flow {
   std::vector<std::uint8_t> solved_plain[3];
   std::vector<long> solved_cost[3];  // prefix sums of the rows' estimated sweep work
   double coef_dt_ = -1.0;      // dt of the current a_P and pressure coefficients
+  double hop_idt_ = 0.0;       // [1/s] 1/dt of the momentum sweep under way
   void build_ap(double dt);
   bool active[3];  // axis with more than one cell or not periodic
   void build_flags();

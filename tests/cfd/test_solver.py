@@ -196,6 +196,33 @@ def test_divergence_after_each_step_below_tolerance():
         assert np.linalg.norm(s.divergence() * vol) <= 2e-6 * np.linalg.norm(mag)
 
 
+def test_body_force_off_until_taken_and_same_flow():
+    """A new solver applies no body force (the step skips the face-force pass and the momentum
+    sweep forms u^n/dt itself); taking ``body_force`` turns it on, ``clear_body_force`` off. With
+    a zero force both give the same flow: the same sums, so equal to round-off (the product
+    u^n (1/dt) may be fused with the next addition in one path and not in the other; 1e-12
+    of the largest speed over 10 steps of a 3-D cavity; measured 5e-14)."""
+    off, on = _cavity(12), _cavity(12)
+    assert not off._flow.force_on
+    on.body_force[...] = 0.0
+    assert on._flow.force_on
+    for _ in range(10):
+        off.step(2e-3)
+        on.step(2e-3)
+    scale = max(np.abs(on.u).max(), np.abs(on.v).max(), np.abs(on.w).max())
+    for a, b in ((off.u, on.u), (off.v, on.v), (off.w, on.w)):
+        np.testing.assert_allclose(a, b, rtol=0, atol=1e-12 * scale)
+    on.clear_body_force()
+    assert not on._flow.force_on and not on._body_force.any()
+    # a force taken and set acts: a rotational x-force (10 (y - 1/2) m/s^2, not balanced by a
+    # pressure gradient) changes the flow by about f t = 0.1 m/s over the 0.02 s
+    pushed = _cavity(12)
+    pushed.body_force[..., 0] = 10.0 * (pushed.grid.centres(1)[None, :, None] - 0.5)
+    for _ in range(10):
+        pushed.step(2e-3)
+    assert np.abs(pushed.u - off.u).max() > 0.02
+
+
 def test_same_thread_count_bitwise_and_threads_close():
     """Determinism (DESIGN 2): two runs with the same thread count are bit-identical; 1 vs 2
     threads agree to 1e-9 of the lid speed (they differ only by the summation order of the

@@ -7,7 +7,10 @@ storage, indexed [k, j, i]:
 
 * ``u`` (nz, ny, nx+1), ``v`` (nz, ny+1, nx), ``w`` (nz+1, ny, nx) [m/s] on the faces,
 * ``p`` (nz, ny, nx) kinematic pressure [m^2/s^2] (p / rho) at the cell centres,
-* ``body_force`` (nz, ny, nx, 3) [m/s^2] at the cell centres, set from outside each step.
+* ``body_force`` (nz, ny, nx, 3) [m/s^2] at the cell centres, set from outside each step. A new
+  solver applies none (its step skips the face-force pass, 3-4 % of a gas-only step); taking
+  ``body_force`` (to write it) turns it on, :meth:`FlowSolver.clear_body_force` zeroes it and
+  turns it off.
 
 Boundaries of the box, per side "x-", "x+", "y-", "y+", "z-", "z+": ``"wall"`` (no-slip with a
 given wall velocity, zero normal pressure gradient), ``"free"`` (zero-gradient velocity, total
@@ -214,7 +217,9 @@ class FlowSolver:
         self.p = self.raw_p[1 : nz + 1, 1 : ny + 1, 1 : nx + 1]
         # the pressure of the step before (initial guess of the next pressure solve, flow.hpp)
         self.p_prev = self._flow.raw("p_prev")[1 : nz + 1, 1 : ny + 1, 1 : nx + 1]
-        self.body_force = self._flow.force()
+        # the raw view; FlowSolver.body_force hands it out and turns the force on (Flow::force_on)
+        self._body_force = self._flow.force()
+        self._flow.force_on = False
         f = [self._flow.raw_flags(c) for c in range(3)]
         self.flags = (
             f[0][1 : nz + 1, 1 : ny + 1, 1 : nx + 2],
@@ -231,6 +236,18 @@ class FlowSolver:
     def solid(self) -> np.ndarray:
         """(nz, ny, nx) bool, read-only."""
         return self._solid
+
+    @property
+    def body_force(self) -> np.ndarray:
+        """(nz, ny, nx, 3) [m/s^2] cell-centred body force, a writable view: applied from the next
+        step on (taking it turns the force on; without it the step skips the face-force pass)."""
+        self._flow.force_on = True
+        return self._body_force
+
+    def clear_body_force(self) -> None:
+        """Zero the body force and stop applying it (the face-force pass is skipped again)."""
+        self._body_force[...] = 0.0
+        self._flow.force_on = False
 
     @property
     def nu(self) -> float:
@@ -406,7 +423,7 @@ class FlowSolver:
             "wall_velocity": np.array([self.wall_velocity[s] for s in SIDES]),
             "u": np.array(self.u), "v": np.array(self.v), "w": np.array(self.w), "p": np.array(self.p),
             "p_prev": np.array(self.p_prev), "dt_prev": np.array(self._flow.dt_prev),
-            "body_force": np.array(self.body_force),
+            "body_force": np.array(self._body_force),
             "time": np.array(self.time), "steps": np.array(self.steps),
             "current_dt": np.array(self._flow.current_dt),
             "nu": np.array(self.nu),
@@ -459,7 +476,11 @@ class FlowSolver:
                 raise CaseError(f"cfd.state.{name}", src.shape, f"shape must be {dst.shape} (grid mismatch)")
             dst[...] = src
         if "body_force" in d:
-            self.body_force[...] = d["body_force"]
+            f = np.asarray(d["body_force"])
+            if np.any(f != 0.0):
+                self.body_force[...] = f
+            else:
+                self.clear_body_force()
         if "time" in d:
             self._flow.time = float(d["time"])
         if "steps" in d:

@@ -124,7 +124,7 @@ def transfer_state(src: Any, dst: Any, *, project: bool = True) -> dict[str, flo
     p = np.where(den > 1e-12, num / np.where(den > 1e-12, den, 1.0), 0.0)
     p[dst.solid] = 0.0
     dst.p[...] = p
-    dst.body_force[...] = 0.0
+    dst.clear_body_force()
     dst.refresh()
     scale = _flux_norm(dst)
     before = float(np.linalg.norm(flux_imbalance(dst)))

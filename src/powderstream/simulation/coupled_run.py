@@ -285,7 +285,7 @@ class CoupledSimulation:
                      **state)
         # the coupled clock starts at 0 with the powder
         self.flow.time = 0.0
-        self.flow.body_force[...] = 0.0
+        self.flow.clear_body_force()
         self.timers_setup["gas_steady"] = _time.perf_counter() - t
 
     # -------------------------------------------------------------------- loop
@@ -411,7 +411,7 @@ class CoupledSimulation:
         k = len(self.rec.fields)
         g = self.flow.grid
         cell = {"velocity": self.flow.cell_velocity(), "p": np.array(self.flow.p),
-                "body_force": np.array(self.flow.body_force), "solid": self.flow.solid.astype(np.uint8)}
+                "body_force": np.array(self.flow._body_force), "solid": self.flow.solid.astype(np.uint8)}
         try:
             from ..outputs import vtk
 
