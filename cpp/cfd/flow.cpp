@@ -313,13 +313,39 @@ void Flow::build_flags() {
           }
           solved_runs[c].push_back(a);
           solved_runs[c].push_back(i);
-          solved_plain[c].push_back(plain ? 1 : 0);
+          solved_plain[c].push_back(plain ? kRunPlain : 0);
           solved += i - a;
         }
         solved_ptr[c].push_back(static_cast<int>(solved_runs[c].size() / 2));
         // work of the row in the momentum sweep: a solved face ~16x a copied one (estimate)
         solved_cost[c].push_back(solved_cost[c].back() + 16 * solved + mx);
       }
+    // Runs whose faces behind along y (z) are all solved faces of plain runs: those stored their
+    // high-side fluxes, which the run may share (hop_face_shared).
+    {
+      std::vector<std::uint8_t> in_plain(flag[c].size(), 0);
+      for (int k = 0; k < mz; ++k)
+        for (int j = 0; j < my; ++j) {
+          const long r = static_cast<long>(k) * my + j;
+          for (int q = solved_ptr[c][r]; q < solved_ptr[c][r + 1]; ++q)
+            if (solved_plain[c][q] & kRunPlain)
+              for (int i = solved_runs[c][2 * q]; i < solved_runs[c][2 * q + 1]; ++i)
+                in_plain[g.index(i, j, k)] = 1;
+        }
+      for (int k = 0; k < mz; ++k)
+        for (int j = 0; j < my; ++j) {
+          const long r = static_cast<long>(k) * my + j;
+          for (int q = solved_ptr[c][r]; q < solved_ptr[c][r + 1]; ++q) {
+            bool by = j >= 1, bz = k >= 1;
+            for (int i = solved_runs[c][2 * q]; i < solved_runs[c][2 * q + 1]; ++i) {
+              const long P = g.index(i, j, k);
+              by = by && in_plain[P - g.sy];
+              bz = bz && in_plain[P - g.sz];
+            }
+            solved_plain[c][q] |= (by ? kRunBackedY : 0) | (bz ? kRunBackedZ : 0);
+          }
+        }
+    }
   }
 }
 
@@ -605,6 +631,96 @@ inline __attribute__((always_inline)) double hop_face(
   if constexpr (PLAIN) return res;
   return (f & static_cast<long>(kNotSolved)) ? U[P] : res;
 }
+
+// Limited fluxes of a plain face P (no mirror rule; see hop_face), each as the product of the
+// transport velocity and the limited value, through the interface between P and its neighbour
+// on the high side (..._hi) or on the low side (..._lo). Along the component's own axis (normal):
+// the transport velocity is the mean of the two faces' velocities; along a tangential axis t
+// (stride s): it is interpolated from the t-component (Vt) at the interface.
+inline __attribute__((always_inline)) double normal_flux_hi(const double* __restrict U, long P,
+                                                            long sc, long oEE) {
+  const double uP = U[P], uE = U[P + sc], uW = U[P - sc];
+  const double FE = 0.5 * (uP + uE);
+  const double uEE = FE < 0.0 ? U[P + oEE] : uE;
+  const bool e = FE >= 0.0;
+  return FE * van_leer(e ? uP : uE, e ? uE : uP, e ? uW : uEE, 0.5);
+}
+inline __attribute__((always_inline)) double normal_flux_lo(const double* __restrict U, long P,
+                                                            long sc, long oWW) {
+  const double uP = U[P], uE = U[P + sc], uW = U[P - sc];
+  const double FW = 0.5 * (uW + uP);
+  const double uWW = FW >= 0.0 ? U[P + oWW] : uW;
+  const bool w = FW >= 0.0;
+  return FW * van_leer(w ? uW : uP, w ? uP : uW, w ? uWW : uE, 0.5);
+}
+inline __attribute__((always_inline)) double tangential_flux_hi(
+    const double* __restrict U, const double* __restrict Vt, long P, long sc, long s, long oNN,
+    double tc, double tN) {
+  const double uP = U[P], uN = U[P + s], uS = U[P - s];
+  const double vN = (1.0 - tc) * Vt[P - sc + s] + tc * Vt[P + s];
+  const bool pN = vN >= 0.0;
+  const double uNN = pN ? uN : U[P + oNN];
+  return vN * van_leer(pN ? uP : uN, pN ? uN : uP, pN ? uS : uNN, pN ? tN : 1.0 - tN);
+}
+inline __attribute__((always_inline)) double tangential_flux_lo(
+    const double* __restrict U, const double* __restrict Vt, long P, long sc, long s, long oSS,
+    double tc, double tS) {
+  const double uP = U[P], uN = U[P + s], uS = U[P - s];
+  const double vS = (1.0 - tc) * Vt[P - sc] + tc * Vt[P];
+  const bool pS = vS >= 0.0;
+  const double uSS = pS ? U[P + oSS] : uS;
+  return vS * van_leer(pS ? uS : uP, pS ? uP : uS, pS ? uSS : uN, pS ? tS : 1.0 - tS);
+}
+
+// hop_face<C, true, true> (limited scheme, plain face) with the fluxes along y and z shared
+// between neighbouring faces: the flux through the interface between face P and its y (z)
+// neighbour P + s is the same number computed from either face (the same velocities, the same
+// upwind choice and second neighbour: fluxes are a property of the interface, the scheme is
+// conservative), so a row stores the fluxes through its high-side interfaces in Yb (Zb) and the
+// next row along y (the same row of the next plane along z) takes them as its low-side fluxes
+// (BY, BZ: take them; else computed). Along x both are computed (neighbouring lanes). The sums
+// are those of hop_face in its order: the same values (bitwise with FMA contraction off).
+template <int C, bool BY, bool BZ>
+inline __attribute__((always_inline)) double hop_face_shared(
+    const HopArgs& A, long P0, int i, int j, int k, long oEE, long oWW, long oNN0, long oSS0,
+    long oNN1, long oSS1, double* __restrict Yb, double* __restrict Zb) {
+  constexpr int T0 = (C + 1) % 3, T1 = (C + 2) % 3;
+  const double* __restrict U = A.U;
+  const long P = P0 + i;
+  const int ic = C == 0 ? i : (C == 1 ? j : k);
+  const int j0 = T0 == 0 ? i : (T0 == 1 ? j : k);
+  const int j1 = T1 == 0 ? i : (T1 == 1 ? j : k);
+  const long sc = A.sc, s0 = A.s0, s1 = A.s1;
+  const double tc = A.twc[ic];
+  // the flux pair (high side, low side) along axis `axis`: the low side from the buffer of that
+  // axis where it is shared, the high side stored into it
+  auto pair = [&](int axis, double hi, auto lo_fn, double& lo) {
+    if (axis == 1) {
+      lo = BY ? Yb[i] : lo_fn();
+      Yb[i] = hi;
+    } else if (axis == 2) {
+      lo = BZ ? Zb[i] : lo_fn();
+      Zb[i] = hi;
+    } else {
+      lo = lo_fn();
+    }
+  };
+  double gN = normal_flux_hi(U, P, sc, oEE), gS;
+  pair(C, gN, [&] { return normal_flux_lo(U, P, sc, oWW); }, gS);
+  double hN0 = tangential_flux_hi(U, A.V0, P, sc, s0, oNN0, tc, A.twt0[j0 + 1]), hS0;
+  pair(T0, hN0, [&] { return tangential_flux_lo(U, A.V0, P, sc, s0, oSS0, tc, A.twt0[j0]); }, hS0);
+  double hN1 = tangential_flux_hi(U, A.V1, P, sc, s1, oNN1, tc, A.twt1[j1 + 1]), hS1;
+  pair(T1, hN1, [&] { return tangential_flux_lo(U, A.V1, P, sc, s1, oSS1, tc, A.twt1[j1]); }, hS1);
+  const double uE = U[P + sc], uW = U[P - sc];
+  const double idc = A.idc[ic];
+  double conv = (gN - gS) * idc;
+  double off = (uE * A.ihc[ic] + uW * A.ihc[ic - 1]) * idc;
+  conv += (hN0 - hS0) * A.iht0[j0];
+  off += (U[P + s0] * A.idt0[j0 + 1] + U[P - s0] * A.idt0[j0]) * A.iht0[j0];
+  conv += (hN1 - hS1) * A.iht1[j1];
+  off += (U[P + s1] * A.idt1[j1 + 1] + U[P - s1] * A.idt1[j1]) * A.iht1[j1];
+  return (A.B[P] * A.bs + A.nu * off - conv) * A.IA[P];
+}
 }  // namespace
 
 // The sweep of component C over all its faces (see Flow::hop).
@@ -653,6 +769,9 @@ POWDERSTREAM_FLAG_SELECT_SIMD void Flow::hop_component() {
     // Row buffers: the face flags of the row and of the faces behind its N/S neighbours, 64-bit
     // (same width as the doubles, so that the selects vectorise).
     std::vector<long> buf(5 * static_cast<std::size_t>(mx + 2), 0);
+    // Shared limited fluxes (hop_face_shared): the high-side y fluxes of the last row, and the
+    // high-side z fluxes of each row of the last plane.
+    std::vector<double> ybuf(LIM ? mx : 0), zbuf(LIM ? static_cast<std::size_t>(my) * mx : 0);
     long* __restrict F0 = buf.data();
     long* __restrict FN0 = F0 + (mx + 2);
     long* __restrict FS0 = FN0 + (mx + 2);
@@ -688,7 +807,7 @@ POWDERSTREAM_FLAG_SELECT_SIMD void Flow::hop_component() {
       if (q0 == q1) continue;
       const std::uint8_t* plain = solved_plain[C].data();
       bool any_full = false;
-      for (int q = q0; q < q1; ++q) any_full = any_full || !plain[q];
+      for (int q = q0; q < q1; ++q) any_full = any_full || !(plain[q] & kRunPlain);
       if (any_full) {
         // (row pointers and selects of loaded values: vectorised; the loads stay inside the
         // padded array, the rows behind the first and the last one being its ghost rows)
@@ -736,11 +855,41 @@ POWDERSTREAM_FLAG_SELECT_SIMD void Flow::hop_component() {
           O[P0 + i] = hop_face<C, LIM, PL>(A, F0, FN0, FS0, FN1, FS1, P0, i, j, k, oe[0], oe[1], oe[2], oe[3], oe[4], oe[5]);
         }
       };
+      // Plain runs of the limited scheme: the y and z fluxes shared with the row behind along y
+      // (the previous row of this thread, in the same plane) and along z (the same row of the
+      // previous plane, if this thread swept it), where the faces behind are all solved in plain
+      // runs (Flow::solved_plain) and so stored theirs.
+      const bool prev_y = j >= 1 && r - 1 >= r0, prev_z = k >= 1 && r - my >= r0;
+      double* __restrict yb = ybuf.data();
+      double* __restrict zb = LIM ? zbuf.data() + static_cast<std::size_t>(j) * mx : nullptr;
+      auto shared_faces = [&](auto by, auto bz, int a, int b) {
+        constexpr bool BY = decltype(by)::value, BZ = decltype(bz)::value;
+        const int va = std::max(a, i_lo), vb = std::min(b, i_hi);
+        if (va < vb) {
+#pragma omp simd
+          for (int i = va; i < vb; ++i)
+            O[P0 + i] = hop_face_shared<C, BY, BZ>(A, P0, i, j, k, e0, e1, e2, e3, e4, e5, yb, zb);
+        }
+        for (int i = a; i < b; ++i) {
+          if (i >= va && i < vb) continue;
+          const std::array<long, 6> oe = at(i);
+          O[P0 + i] = hop_face_shared<C, BY, BZ>(A, P0, i, j, k, oe[0], oe[1], oe[2], oe[3], oe[4], oe[5], yb, zb);
+        }
+      };
       for (int q = q0; q < q1; ++q) {
-        if (plain[q])
-          run_faces(std::true_type{}, run[2 * q], run[2 * q + 1]);
-        else
-          run_faces(std::false_type{}, run[2 * q], run[2 * q + 1]);
+        const int a = run[2 * q], b = run[2 * q + 1];
+        const std::uint8_t pq = plain[q];
+        if (!(pq & kRunPlain)) {
+          run_faces(std::false_type{}, a, b);
+        } else if constexpr (!LIM) {
+          run_faces(std::true_type{}, a, b);
+        } else {
+          const bool by = prev_y && (pq & kRunBackedY), bz = prev_z && (pq & kRunBackedZ);
+          if (by && bz) shared_faces(std::true_type{}, std::true_type{}, a, b);
+          else if (by) shared_faces(std::true_type{}, std::false_type{}, a, b);
+          else if (bz) shared_faces(std::false_type{}, std::true_type{}, a, b);
+          else shared_faces(std::false_type{}, std::false_type{}, a, b);
+        }
       }
     }
   }

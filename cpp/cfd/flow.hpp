@@ -182,7 +182,10 @@ class Flow {
   // Per run: 1 when no mirror rule applies to any of its faces (none of the run's faces has a
   // mirror bit, nor do the faces behind its tangential neighbours toward them): the sweep then
   // takes the kernel without flags (hop_face<.., PLAIN>), which gives the same values.
+  // Bits: kRunPlain; kRunBackedY / kRunBackedZ: the faces behind the run along y / z are all
+  // solved faces of plain runs (the limited sweep shares their fluxes, hop_face_shared).
   std::vector<std::uint8_t> solved_plain[3];
+  static constexpr std::uint8_t kRunPlain = 1, kRunBackedY = 2, kRunBackedZ = 4;
   std::vector<long> solved_cost[3];  // prefix sums of the rows' estimated sweep work
   double coef_dt_ = -1.0;      // dt of the current a_P and pressure coefficients
   double hop_idt_ = 0.0;       // [1/s] 1/dt of the momentum sweep under way
