@@ -672,18 +672,51 @@ inline __attribute__((always_inline)) double tangential_flux_lo(
   return vS * van_leer(pS ? uS : uP, pS ? uP : uS, pS ? uSS : uN, pS ? tS : 1.0 - tS);
 }
 
+// The high-side flux along x of face i of component C (the row array of hop_face_shared).
+template <int C>
+inline __attribute__((always_inline)) double x_flux_hi(const HopArgs& A, long P0, int i, int j,
+                                                       int k, long oEEx, long oNNx) {
+  const long P = P0 + i;
+  if constexpr (C == 0) {
+    return normal_flux_hi(A.U, P, A.sc, oEEx);
+  } else {
+    const int ic = C == 1 ? j : k;
+    // x is T1 of v and T0 of w
+    const double* Vt = C == 1 ? A.V1 : A.V0;
+    const long s = C == 1 ? A.s1 : A.s0;
+    const double* twt = C == 1 ? A.twt1 : A.twt0;
+    return tangential_flux_hi(A.U, Vt, P, A.sc, s, oNNx, A.twc[ic], twt[i + 1]);
+  }
+}
+template <int C>
+inline __attribute__((always_inline)) double x_flux_lo(const HopArgs& A, long P0, int i, int j,
+                                                       int k, long oWWx, long oSSx) {
+  const long P = P0 + i;
+  if constexpr (C == 0) {
+    return normal_flux_lo(A.U, P, A.sc, oWWx);
+  } else {
+    const int ic = C == 1 ? j : k;
+    const double* Vt = C == 1 ? A.V1 : A.V0;
+    const long s = C == 1 ? A.s1 : A.s0;
+    const double* twt = C == 1 ? A.twt1 : A.twt0;
+    return tangential_flux_lo(A.U, Vt, P, A.sc, s, oSSx, A.twc[ic], twt[i]);
+  }
+}
+
 // hop_face<C, true, true> (limited scheme, plain face) with the fluxes along y and z shared
 // between neighbouring faces: the flux through the interface between face P and its y (z)
 // neighbour P + s is the same number computed from either face (the same velocities, the same
 // upwind choice and second neighbour: fluxes are a property of the interface, the scheme is
 // conservative), so a row stores the fluxes through its high-side interfaces in Yb (Zb) and the
 // next row along y (the same row of the next plane along z) takes them as its low-side fluxes
-// (BY, BZ: take them; else computed). Along x both are computed (neighbouring lanes). The sums
+// (BY, BZ: take them; else computed). Along x the row's high-side fluxes are computed first into
+// an array (BX; neighbouring lanes of one loop cannot pass them on). The sums
 // are those of hop_face in its order: the same values (bitwise with FMA contraction off).
-template <int C, bool BY, bool BZ>
+template <int C, bool BX, bool BY, bool BZ>
 inline __attribute__((always_inline)) double hop_face_shared(
     const HopArgs& A, long P0, int i, int j, int k, long oEE, long oWW, long oNN0, long oSS0,
-    long oNN1, long oSS1, double* __restrict Yb, double* __restrict Zb) {
+    long oNN1, long oSS1, const double* __restrict Xb, double* __restrict Yb,
+    double* __restrict Zb) {
   constexpr int T0 = (C + 1) % 3, T1 = (C + 2) % 3;
   const double* __restrict U = A.U;
   const long P = P0 + i;
@@ -692,25 +725,31 @@ inline __attribute__((always_inline)) double hop_face_shared(
   const int j1 = T1 == 0 ? i : (T1 == 1 ? j : k);
   const long sc = A.sc, s0 = A.s0, s1 = A.s1;
   const double tc = A.twc[ic];
-  // the flux pair (high side, low side) along axis `axis`: the low side from the buffer of that
-  // axis where it is shared, the high side stored into it
-  auto pair = [&](int axis, double hi, auto lo_fn, double& lo) {
-    if (axis == 1) {
+  // the flux pair (high side, low side) along axis `axis`: along x from the row's flux array
+  // where it is shared (BX: Xb[i] the high side of face i, Xb[i - 1] that of face i - 1, i.e. the
+  // low side of face i), along y and z the low side from the buffer of that axis where it is
+  // shared and the high side stored into it
+  auto pair = [&](int axis, auto hi_fn, auto lo_fn, double& hi, double& lo) {
+    if (axis == 0) {
+      hi = BX ? Xb[i] : hi_fn();
+      lo = BX ? Xb[i - 1] : lo_fn();
+    } else if (axis == 1) {
+      hi = hi_fn();
       lo = BY ? Yb[i] : lo_fn();
       Yb[i] = hi;
-    } else if (axis == 2) {
+    } else {
+      hi = hi_fn();
       lo = BZ ? Zb[i] : lo_fn();
       Zb[i] = hi;
-    } else {
-      lo = lo_fn();
     }
   };
-  double gN = normal_flux_hi(U, P, sc, oEE), gS;
-  pair(C, gN, [&] { return normal_flux_lo(U, P, sc, oWW); }, gS);
-  double hN0 = tangential_flux_hi(U, A.V0, P, sc, s0, oNN0, tc, A.twt0[j0 + 1]), hS0;
-  pair(T0, hN0, [&] { return tangential_flux_lo(U, A.V0, P, sc, s0, oSS0, tc, A.twt0[j0]); }, hS0);
-  double hN1 = tangential_flux_hi(U, A.V1, P, sc, s1, oNN1, tc, A.twt1[j1 + 1]), hS1;
-  pair(T1, hN1, [&] { return tangential_flux_lo(U, A.V1, P, sc, s1, oSS1, tc, A.twt1[j1]); }, hS1);
+  double gN, gS, hN0, hS0, hN1, hS1;
+  pair(C, [&] { return normal_flux_hi(U, P, sc, oEE); },
+       [&] { return normal_flux_lo(U, P, sc, oWW); }, gN, gS);
+  pair(T0, [&] { return tangential_flux_hi(U, A.V0, P, sc, s0, oNN0, tc, A.twt0[j0 + 1]); },
+       [&] { return tangential_flux_lo(U, A.V0, P, sc, s0, oSS0, tc, A.twt0[j0]); }, hN0, hS0);
+  pair(T1, [&] { return tangential_flux_hi(U, A.V1, P, sc, s1, oNN1, tc, A.twt1[j1 + 1]); },
+       [&] { return tangential_flux_lo(U, A.V1, P, sc, s1, oSS1, tc, A.twt1[j1]); }, hN1, hS1);
   const double uE = U[P + sc], uW = U[P - sc];
   const double idc = A.idc[ic];
   double conv = (gN - gS) * idc;
@@ -771,7 +810,8 @@ POWDERSTREAM_FLAG_SELECT_SIMD void Flow::hop_component() {
     std::vector<long> buf(5 * static_cast<std::size_t>(mx + 2), 0);
     // Shared limited fluxes (hop_face_shared): the high-side y fluxes of the last row, and the
     // high-side z fluxes of each row of the last plane.
-    std::vector<double> ybuf(LIM ? mx : 0), zbuf(LIM ? static_cast<std::size_t>(my) * mx : 0);
+    std::vector<double> xbuf(LIM ? mx : 0), ybuf(LIM ? mx : 0),
+        zbuf(LIM ? static_cast<std::size_t>(my) * mx : 0);
     long* __restrict F0 = buf.data();
     long* __restrict FN0 = F0 + (mx + 2);
     long* __restrict FS0 = FN0 + (mx + 2);
@@ -862,18 +902,26 @@ POWDERSTREAM_FLAG_SELECT_SIMD void Flow::hop_component() {
       const bool prev_y = j >= 1 && r - 1 >= r0, prev_z = k >= 1 && r - my >= r0;
       double* __restrict yb = ybuf.data();
       double* __restrict zb = LIM ? zbuf.data() + static_cast<std::size_t>(j) * mx : nullptr;
+      double* __restrict xb = xbuf.data();
+      // the second upwind offsets along x of the interior range: normal for u, T1 for v, T0 for w
+      const long ex_hi = C == 0 ? e0 : (C == 1 ? e4 : e2), ex_lo = C == 0 ? e1 : (C == 1 ? e5 : e3);
       auto shared_faces = [&](auto by, auto bz, int a, int b) {
         constexpr bool BY = decltype(by)::value, BZ = decltype(bz)::value;
         const int va = std::max(a, i_lo), vb = std::min(b, i_hi);
         if (va < vb) {
+          // the high-side x fluxes of faces va..vb-1, and that of face va - 1 as the low side of
+          // face va (the same number)
+#pragma omp simd
+          for (int i = va; i < vb; ++i) xb[i] = x_flux_hi<C>(A, P0, i, j, k, ex_hi, ex_hi);
+          xb[va - 1] = x_flux_lo<C>(A, P0, va, j, k, ex_lo, ex_lo);
 #pragma omp simd
           for (int i = va; i < vb; ++i)
-            O[P0 + i] = hop_face_shared<C, BY, BZ>(A, P0, i, j, k, e0, e1, e2, e3, e4, e5, yb, zb);
+            O[P0 + i] = hop_face_shared<C, true, BY, BZ>(A, P0, i, j, k, e0, e1, e2, e3, e4, e5, xb, yb, zb);
         }
         for (int i = a; i < b; ++i) {
           if (i >= va && i < vb) continue;
           const std::array<long, 6> oe = at(i);
-          O[P0 + i] = hop_face_shared<C, BY, BZ>(A, P0, i, j, k, oe[0], oe[1], oe[2], oe[3], oe[4], oe[5], yb, zb);
+          O[P0 + i] = hop_face_shared<C, false, BY, BZ>(A, P0, i, j, k, oe[0], oe[1], oe[2], oe[3], oe[4], oe[5], xb, yb, zb);
         }
       };
       for (int q = q0; q < q1; ++q) {
