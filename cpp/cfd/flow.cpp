@@ -276,6 +276,8 @@ void Flow::build_flags() {
     const int mx = g.nx + (c == 0), my = g.ny + (c == 1), mz = g.nz + (c == 2);
     solved_ptr[c].assign(1, 0);
     solved_runs[c].clear();
+    corr_ptr[c].assign(1, 0);
+    corr_runs[c].clear();
     solved_plain[c].clear();
     // The flags hop_face reads for a solved face P (see hop_tangential): its own mirror bits,
     // and per tangential axis the bit toward it of the face behind its N (S) neighbour where
@@ -317,6 +319,18 @@ void Flow::build_flags() {
           solved += i - a;
         }
         solved_ptr[c].push_back(static_cast<int>(solved_runs[c].size() / 2));
+        // runs of the faces the velocity correction changes (neither fixed nor duplicate)
+        for (int i = 0; i < mx;) {
+          if (f[i] & (kFixed | kDup)) {
+            ++i;
+            continue;
+          }
+          const int a = i;
+          while (i < mx && !(f[i] & (kFixed | kDup))) ++i;
+          corr_runs[c].push_back(a);
+          corr_runs[c].push_back(i);
+        }
+        corr_ptr[c].push_back(static_cast<int>(corr_runs[c].size() / 2));
         // work of the row in the momentum sweep: a solved face ~16x a copied one (estimate)
         solved_cost[c].push_back(solved_cost[c].back() + 16 * solved + mx);
       }
@@ -1151,10 +1165,16 @@ POWDERSTREAM_FLAG_SELECT_SIMD void Flow::correct(const std::vector<double>& ph_i
         const double* __restrict dr = idc;
         const double idr = c == 0 ? 0.0 : idc[jk[c]];
         if (!stats) {
+          // only the runs of faces that are neither fixed nor duplicates (Flow::corr_runs): a
+          // fixed face keeps U~, which the momentum sweep copied from u (so it holds already),
+          // and fill_ghosts sets the duplicates below; the same field as the whole-row loop
+          const int* cr = corr_runs[c].data();
+          const long row = static_cast<long>(k) * my + j;
+          for (int q = corr_ptr[c][row]; q < corr_ptr[c][row + 1]; ++q) {
+            const int a = cr[2 * q], b = cr[2 * q + 1];
 #pragma omp simd
-          for (int i = 0; i < mx; ++i) {
-            const double v = Tr[i] - (xr[i] - xw[i]) * (c == 0 ? dr[i] : idr) * ir[i];
-            Ur[i] = (fr[i] & (kFixed | kDup)) ? Tr[i] : v;
+            for (int i = a; i < b; ++i)
+              Ur[i] = Tr[i] - (xr[i] - xw[i]) * (c == 0 ? dr[i] : idr) * ir[i];
           }
         } else {
           const double* __restrict Or = O + P0;

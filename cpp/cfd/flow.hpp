@@ -179,6 +179,8 @@ class Flow {
   // pairs in solved_runs), those of row r = k * my + j from solved_ptr[r] to solved_ptr[r + 1]
   // (build_flags).
   std::vector<int> solved_runs[3], solved_ptr[3];
+  // The same for the faces the velocity correction changes (neither kFixed nor kDup).
+  std::vector<int> corr_runs[3], corr_ptr[3];
   // Per run: 1 when no mirror rule applies to any of its faces (none of the run's faces has a
   // mirror bit, nor do the faces behind its tangential neighbours toward them): the sweep then
   // takes the kernel without flags (hop_face<.., PLAIN>), which gives the same values.
