@@ -79,6 +79,20 @@ void copy_parallel(std::vector<double>& dst, const std::vector<double>& src) {
 #pragma omp parallel for simd schedule(static) if (n > 4 * kOmpMinCells)
   for (long q = 0; q < n; ++q) d[q] = s[q];
 }
+// older = cur, cur = next in one pass (cur is read once).
+void shift_parallel(std::vector<double>& older, std::vector<double>& cur,
+                    const std::vector<double>& next) {
+  const long n = static_cast<long>(cur.size());
+  if (static_cast<long>(older.size()) != n) older.resize(n);
+  double* __restrict o = older.data();
+  double* __restrict c = cur.data();
+  const double* __restrict x = next.data();
+#pragma omp parallel for simd schedule(static) if (n > 4 * kOmpMinCells)
+  for (long q = 0; q < n; ++q) {
+    o[q] = c[q];
+    c[q] = x[q];
+  }
+}
 }  // namespace
 
 Flow::Flow(Grid grid, FlowParams p_, std::array<int, 6> sides_,
@@ -1377,9 +1391,8 @@ StepInfo Flow::step(double dt_in) {
     throw DivergenceError(os.str());
   }
   // p^n becomes p_prev, phi the new p (copies, not swaps: Python holds views of the buffers)
-  copy_parallel(p_prev, p);
+  shift_parallel(p_prev, p, phi);
   dt_prev = dt;
-  copy_parallel(p, phi);
   times.guard += cpu_now() - tp;
   info.change = vmax > 0.0 ? dmax / vmax : 0.0;
   info.t_total = secs(t_start);
