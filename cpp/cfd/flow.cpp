@@ -700,34 +700,23 @@ inline __attribute__((always_inline)) double tangential_flux_lo(
   return vS * van_leer(pS ? uS : uP, pS ? uP : uS, pS ? uSS : uN, pS ? tS : 1.0 - tS);
 }
 
-// The high-side flux along x of face i of component C (the row array of hop_face_shared).
-template <int C>
-inline __attribute__((always_inline)) double x_flux_hi(const HopArgs& A, long P0, int i, int j,
-                                                       int k, long oEEx, long oNNx) {
+// The flux along x of face i of component C through its high-side (HI) or low-side interface,
+// o2 the second upwind offset along x (the row array of hop_face_shared): x is the normal axis
+// of u, T1 of v and T0 of w.
+template <int C, bool HI>
+inline __attribute__((always_inline)) double x_flux(const HopArgs& A, long P0, int i, int j, int k,
+                                                    long o2) {
   const long P = P0 + i;
   if constexpr (C == 0) {
-    return normal_flux_hi(A.U, P, A.sc, oEEx);
-  } else {
-    const int ic = C == 1 ? j : k;
-    // x is T1 of v and T0 of w
-    const double* Vt = C == 1 ? A.V1 : A.V0;
-    const long s = C == 1 ? A.s1 : A.s0;
-    const double* twt = C == 1 ? A.twt1 : A.twt0;
-    return tangential_flux_hi(A.U, Vt, P, A.sc, s, oNNx, A.twc[ic], twt[i + 1]);
-  }
-}
-template <int C>
-inline __attribute__((always_inline)) double x_flux_lo(const HopArgs& A, long P0, int i, int j,
-                                                       int k, long oWWx, long oSSx) {
-  const long P = P0 + i;
-  if constexpr (C == 0) {
-    return normal_flux_lo(A.U, P, A.sc, oWWx);
+    if constexpr (HI) return normal_flux_hi(A.U, P, A.sc, o2);
+    else return normal_flux_lo(A.U, P, A.sc, o2);
   } else {
     const int ic = C == 1 ? j : k;
     const double* Vt = C == 1 ? A.V1 : A.V0;
     const long s = C == 1 ? A.s1 : A.s0;
     const double* twt = C == 1 ? A.twt1 : A.twt0;
-    return tangential_flux_lo(A.U, Vt, P, A.sc, s, oSSx, A.twc[ic], twt[i]);
+    if constexpr (HI) return tangential_flux_hi(A.U, Vt, P, A.sc, s, o2, A.twc[ic], twt[i + 1]);
+    else return tangential_flux_lo(A.U, Vt, P, A.sc, s, o2, A.twc[ic], twt[i]);
   }
 }
 
@@ -940,8 +929,8 @@ POWDERSTREAM_FLAG_SELECT_SIMD void Flow::hop_component() {
           // the high-side x fluxes of faces va..vb-1, and that of face va - 1 as the low side of
           // face va (the same number)
 #pragma omp simd
-          for (int i = va; i < vb; ++i) xb[i] = x_flux_hi<C>(A, P0, i, j, k, ex_hi, ex_hi);
-          xb[va - 1] = x_flux_lo<C>(A, P0, va, j, k, ex_lo, ex_lo);
+          for (int i = va; i < vb; ++i) xb[i] = x_flux<C, true>(A, P0, i, j, k, ex_hi);
+          xb[va - 1] = x_flux<C, false>(A, P0, va, j, k, ex_lo);
 #pragma omp simd
           for (int i = va; i < vb; ++i)
             O[P0 + i] = hop_face_shared<C, true, BY, BZ>(A, P0, i, j, k, e0, e1, e2, e3, e4, e5, xb, yb, zb);
