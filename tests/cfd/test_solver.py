@@ -213,7 +213,7 @@ def test_body_force_off_until_taken_and_same_flow():
     for a, b in ((off.u, on.u), (off.v, on.v), (off.w, on.w)):
         np.testing.assert_allclose(a, b, rtol=0, atol=1e-12 * scale)
     on.clear_body_force()
-    assert not on._flow.force_on and not on._body_force.any()
+    assert not on.body_force_view.any() and not on._flow.force_on  # reading the view keeps it off
     # a force taken and set acts: a rotational x-force (10 (y - 1/2) m/s^2, not balanced by a
     # pressure gradient) changes the flow by about f t = 0.1 m/s over the 0.02 s
     pushed = _cavity(12)

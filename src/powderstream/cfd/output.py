@@ -24,7 +24,7 @@ def write_field(solver: Any, path: str | Path, density: float | None = None) -> 
         "U": solver.cell_velocity(),
         "p": np.array(solver.p),
         "solid": solver.solid.astype(np.uint8),
-        "f": np.array(solver._body_force),  # the raw view: reading does not turn the force on
+        "f": np.array(solver.body_force_view),
         "div": solver.divergence(),
     }
     if rho is not None:

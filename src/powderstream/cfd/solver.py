@@ -244,6 +244,13 @@ class FlowSolver:
         self._flow.force_on = True
         return self._body_force
 
+    @property
+    def body_force_view(self) -> np.ndarray:
+        """The body force as a read-only view (reading it does not turn the force on)."""
+        v = self._body_force.view()
+        v.flags.writeable = False
+        return v
+
     def clear_body_force(self) -> None:
         """Zero the body force and stop applying it (the face-force pass is skipped again)."""
         self._body_force[...] = 0.0
@@ -423,7 +430,7 @@ class FlowSolver:
             "wall_velocity": np.array([self.wall_velocity[s] for s in SIDES]),
             "u": np.array(self.u), "v": np.array(self.v), "w": np.array(self.w), "p": np.array(self.p),
             "p_prev": np.array(self.p_prev), "dt_prev": np.array(self._flow.dt_prev),
-            "body_force": np.array(self._body_force),
+            "body_force": np.array(self.body_force_view),
             "time": np.array(self.time), "steps": np.array(self.steps),
             "current_dt": np.array(self._flow.current_dt),
             "nu": np.array(self.nu),

@@ -411,7 +411,7 @@ class CoupledSimulation:
         k = len(self.rec.fields)
         g = self.flow.grid
         cell = {"velocity": self.flow.cell_velocity(), "p": np.array(self.flow.p),
-                "body_force": np.array(self.flow._body_force), "solid": self.flow.solid.astype(np.uint8)}
+                "body_force": np.array(self.flow.body_force_view), "solid": self.flow.solid.astype(np.uint8)}
         try:
             from ..outputs import vtk
 
