@@ -52,6 +52,14 @@ inline double van_leer(double U, double D, double UU, double theta) {
   return a * b > 0.0 ? U + inc : U;
 }
 
+// The limited value at the interface between a low-side value L and a high-side value H, with
+// the second neighbours LL (beyond L) and HH (beyond H): for a transport velocity >= 0 (pos) the
+// upwind value is L (second upwind LL, weight theta of H), else H (second upwind HH, weight
+// 1 - theta of L).
+inline double upwind_van_leer(bool pos, double L, double H, double LL, double HH, double theta) {
+  return van_leer(pos ? L : H, pos ? H : L, pos ? LL : HH, pos ? theta : 1.0 - theta);
+}
+
 // Deterministic max over a per-thread static split of the (j,k) rows.
 template <class F>
 double max_rows(int ny, int nz, bool par, F&& row_max) {
@@ -579,6 +587,48 @@ struct HopArgs {
   double nu;
 };
 
+// Limited fluxes of face P, each as the product of the transport velocity and the limited value,
+// through the interface between P and its neighbour on the high side (..._hi) or on the low side
+// (..._lo). The normal ones serve every face (no mirror rule acts along the component's own axis:
+// hop_face, hop_face_shared), the tangential ones the plain faces (hop_face_shared; hop_tangential
+// adds the mirror rules). Along the component's own axis (normal):
+// the transport velocity is the mean of the two faces' velocities; along a tangential axis t
+// (stride s): it is interpolated from the t-component (Vt) at the interface.
+inline __attribute__((always_inline)) double normal_flux_hi(const double* __restrict U, long P,
+                                                            long sc, long oEE) {
+  const double uP = U[P], uE = U[P + sc], uW = U[P - sc];
+  const double FE = 0.5 * (uP + uE);
+  const double uEE = FE < 0.0 ? U[P + oEE] : uE;
+  const bool e = FE >= 0.0;
+  return FE * upwind_van_leer(e, uP, uE, uW, uEE, 0.5);
+}
+inline __attribute__((always_inline)) double normal_flux_lo(const double* __restrict U, long P,
+                                                            long sc, long oWW) {
+  const double uP = U[P], uE = U[P + sc], uW = U[P - sc];
+  const double FW = 0.5 * (uW + uP);
+  const double uWW = FW >= 0.0 ? U[P + oWW] : uW;
+  const bool w = FW >= 0.0;
+  return FW * upwind_van_leer(w, uW, uP, uWW, uE, 0.5);
+}
+inline __attribute__((always_inline)) double tangential_flux_hi(
+    const double* __restrict U, const double* __restrict Vt, long P, long sc, long s, long oNN,
+    double tc, double tN) {
+  const double uP = U[P], uN = U[P + s], uS = U[P - s];
+  const double vN = (1.0 - tc) * Vt[P - sc + s] + tc * Vt[P + s];
+  const bool pN = vN >= 0.0;
+  const double uNN = pN ? uN : U[P + oNN];
+  return vN * upwind_van_leer(pN, uP, uN, uS, uNN, tN);
+}
+inline __attribute__((always_inline)) double tangential_flux_lo(
+    const double* __restrict U, const double* __restrict Vt, long P, long sc, long s, long oSS,
+    double tc, double tS) {
+  const double uP = U[P], uN = U[P + s], uS = U[P - s];
+  const double vS = (1.0 - tc) * Vt[P - sc] + tc * Vt[P];
+  const bool pS = vS >= 0.0;
+  const double uSS = pS ? U[P + oSS] : uS;
+  return vS * upwind_van_leer(pS, uS, uP, uSS, uN, tS);
+}
+
 // Tangential part of the face kernel along axis t (stride s, mirror bits mhi/mlo): adds the
 // convective flux difference to conv and the viscous off-diagonal part to off. jt: the index
 // along t; f: the face's flags; fN/fS: the flags of the faces behind N and S where the second
@@ -604,8 +654,8 @@ inline __attribute__((always_inline)) void hop_tangential(
     uNN = (!pN && (fN & mhi)) ? 2.0 * uNN - uN : uNN;
     double uSS = pS ? U[P + oSS] : uS;
     uSS = (pS && (fS & mlo)) ? 2.0 * uSS - uS : uSS;
-    const double lN = van_leer(pN ? uP : uN, pN ? uN : uP, pN ? uS : uNN, pN ? tN : 1.0 - tN);
-    const double lS = van_leer(pS ? uS : uP, pS ? uP : uS, pS ? uSS : uN, pS ? tS : 1.0 - tS);
+    const double lN = upwind_van_leer(pN, uP, uN, uS, uNN, tN);
+    const double lS = upwind_van_leer(pS, uS, uP, uSS, uN, tS);
     uNf = hi ? uNf : lN;
     uSf = lo ? uSf : lS;
   }
@@ -637,13 +687,7 @@ inline __attribute__((always_inline)) double hop_face(
   if (!LIM) {
     conv = 0.25 * ((uP + uE) * (uP + uE) - (uW + uP) * (uW + uP)) * idc;
   } else {
-    const double FE = 0.5 * (uP + uE), FW = 0.5 * (uW + uP);
-    const double uEE = FE < 0.0 ? U[P + oEE] : uE;
-    const double uWW = FW >= 0.0 ? U[P + oWW] : uW;
-    const bool e = FE >= 0.0, w = FW >= 0.0;
-    const double pE = van_leer(e ? uP : uE, e ? uE : uP, e ? uW : uEE, 0.5);
-    const double pW = van_leer(w ? uW : uP, w ? uP : uW, w ? uWW : uE, 0.5);
-    conv = (FE * pE - FW * pW) * idc;
+    conv = (normal_flux_hi(U, P, sc, oEE) - normal_flux_lo(U, P, sc, oWW)) * idc;
   }
   double off = (uE * A.ihc[ic] + uW * A.ihc[ic - 1]) * idc;
   const double tc = A.twc[ic];
@@ -658,46 +702,6 @@ inline __attribute__((always_inline)) double hop_face(
   const double res = (A.B[P] * A.bs + A.nu * off - conv) * A.IA[P];
   if constexpr (PLAIN) return res;
   return (f & static_cast<long>(kNotSolved)) ? U[P] : res;
-}
-
-// Limited fluxes of a plain face P (no mirror rule; see hop_face), each as the product of the
-// transport velocity and the limited value, through the interface between P and its neighbour
-// on the high side (..._hi) or on the low side (..._lo). Along the component's own axis (normal):
-// the transport velocity is the mean of the two faces' velocities; along a tangential axis t
-// (stride s): it is interpolated from the t-component (Vt) at the interface.
-inline __attribute__((always_inline)) double normal_flux_hi(const double* __restrict U, long P,
-                                                            long sc, long oEE) {
-  const double uP = U[P], uE = U[P + sc], uW = U[P - sc];
-  const double FE = 0.5 * (uP + uE);
-  const double uEE = FE < 0.0 ? U[P + oEE] : uE;
-  const bool e = FE >= 0.0;
-  return FE * van_leer(e ? uP : uE, e ? uE : uP, e ? uW : uEE, 0.5);
-}
-inline __attribute__((always_inline)) double normal_flux_lo(const double* __restrict U, long P,
-                                                            long sc, long oWW) {
-  const double uP = U[P], uE = U[P + sc], uW = U[P - sc];
-  const double FW = 0.5 * (uW + uP);
-  const double uWW = FW >= 0.0 ? U[P + oWW] : uW;
-  const bool w = FW >= 0.0;
-  return FW * van_leer(w ? uW : uP, w ? uP : uW, w ? uWW : uE, 0.5);
-}
-inline __attribute__((always_inline)) double tangential_flux_hi(
-    const double* __restrict U, const double* __restrict Vt, long P, long sc, long s, long oNN,
-    double tc, double tN) {
-  const double uP = U[P], uN = U[P + s], uS = U[P - s];
-  const double vN = (1.0 - tc) * Vt[P - sc + s] + tc * Vt[P + s];
-  const bool pN = vN >= 0.0;
-  const double uNN = pN ? uN : U[P + oNN];
-  return vN * van_leer(pN ? uP : uN, pN ? uN : uP, pN ? uS : uNN, pN ? tN : 1.0 - tN);
-}
-inline __attribute__((always_inline)) double tangential_flux_lo(
-    const double* __restrict U, const double* __restrict Vt, long P, long sc, long s, long oSS,
-    double tc, double tS) {
-  const double uP = U[P], uN = U[P + s], uS = U[P - s];
-  const double vS = (1.0 - tc) * Vt[P - sc] + tc * Vt[P];
-  const bool pS = vS >= 0.0;
-  const double uSS = pS ? U[P + oSS] : uS;
-  return vS * van_leer(pS ? uS : uP, pS ? uP : uS, pS ? uSS : uN, pS ? tS : 1.0 - tS);
 }
 
 // The flux along x of face i of component C through its high-side (HI) or low-side interface,
@@ -825,8 +829,8 @@ POWDERSTREAM_FLAG_SELECT_SIMD void Flow::hop_component() {
     // Row buffers: the face flags of the row and of the faces behind its N/S neighbours, 64-bit
     // (same width as the doubles, so that the selects vectorise).
     std::vector<long> buf(5 * static_cast<std::size_t>(mx + 2), 0);
-    // Shared limited fluxes (hop_face_shared): the high-side y fluxes of the last row, and the
-    // high-side z fluxes of each row of the last plane.
+    // Shared limited fluxes (hop_face_shared): the high-side x fluxes of the row, the high-side
+    // y fluxes of the last row, and the high-side z fluxes of each row of the last plane.
     std::vector<double> xbuf(LIM ? mx : 0), ybuf(LIM ? mx : 0),
         zbuf(LIM ? static_cast<std::size_t>(my) * mx : 0);
     long* __restrict F0 = buf.data();
