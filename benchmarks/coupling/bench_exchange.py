@@ -250,13 +250,18 @@ def main():
                 name = k[len("reference_kernel_"):-3]
                 best[f"speedup_vs_reference_{name}"] = best[k] / best[f"{name}_ns"]
         rec = {"threads": 1, "layout": layout, "particles": n, "passes": args.runs, **best}
-        if "ref" in ks:  # same bits as the previous kernel: exchange (both laws), deposits
-            same = True
+        if "ref" in ks:
+            # the exchange against the previous kernel: the same to round-off (the largest
+            # difference relative to the largest value, both laws); the deposits: the same bits
+            diff = 0.0
             for law in ("stokes", "schiller_naumann"):
                 for k in ks.values():
                     k.exchange(law)
-                same &= (np.array_equal(ks["new"].f, ks["ref"].f) and np.array_equal(ks["new"].re, ks["ref"].re)
-                         and np.array_equal(ks["new"].uf, ks["ref"].uf))
+                for name in ("f", "re", "uf"):
+                    a, b = getattr(ks["new"], name), getattr(ks["ref"], name)
+                    diff = max(diff, float(np.abs(a - b).max() / np.abs(b).max()))
+            rec["exchange_max_relative_difference_to_reference"] = diff
+            same = True
             for mode in ("cell", "trilinear"):
                 got = []
                 for k in ks.values():
@@ -265,7 +270,7 @@ def main():
                     got.append((k.bf.copy(), np.asarray(stats[2])))
                     k.m.clear(k.bf)
                 same &= np.array_equal(got[0][0], got[1][0]) and np.array_equal(got[0][1], got[1][1])
-            rec["bit_identical_to_reference"] = bool(same)
+            rec["deposit_bit_identical_to_reference"] = bool(same)
         if n <= 10000 or layout == "stream":
             k = ks["new"]
             t = best_pair({"np": lambda k=k: numpy_exchange(faces, *fields, k.pos, k.vel, k.d, RHO, MU)},

@@ -41,10 +41,11 @@
 // Cost (benchmarks/coupling/bench_exchange.py, results_exchange.md): the exchange runs in blocks
 // of kBlock particles, in short loops with independent iterations, which the compiler vectorises
 // and the out-of-order core overlaps. On a uniform grid (the default) one loop per block does the
-// stencils, the corner loads and the interpolants in registers (exchange_uniform_range); on graded
-// axes it goes in passes over structure-of-arrays scratch: per axis the cell and the 1-D stencils
-// (lookup table and one face comparison; ghost rules as selects), then per velocity component the
-// 8 corner loads and the weighted sum. Then Re_p, the drag law and the force in one loop without
+// stencils, the corner loads and the interpolants (nested lerps) in registers
+// (exchange_uniform_range); on graded axes and for the gradient it goes in passes over
+// structure-of-arrays scratch: per axis the cell and the 1-D stencils (lookup table and one face
+// comparison; ghost rules as selects), then per velocity component the 8 corner loads and the
+// weighted sum (the same interpolant to round-off). Then Re_p, the drag law and the force in one loop without
 // calls (the Schiller-Naumann power by `pow_positive` below: glibc's scalar pow() alone cost ~50
 // ns per particle). The velocity gradient is a separate instantiation (no drag law uses it). No
 // allocation per exchange; the deposit keeps its scratch between calls and prefetches the cells
@@ -164,7 +165,7 @@ inline double schiller_naumann_factor(double re) {
   double x = re < 1000.0 ? re : 1000.0;
   x = x > 1e-30 ? x : 1e-30;
   const double lo = 1.0 + 0.15 * pow_positive(x, 0.687);
-  const double hi = 0.44 * re / 24.0;
+  const double hi = (0.44 / 24.0) * re;  // a product: a division here cost ~0.5 ns per particle
   return select_bits(re < 1000.0, lo, hi);
 }
 
@@ -678,11 +679,12 @@ inline std::size_t drag_rows(const double* __restrict uf0, const double* __restr
                              const double* __restrict d, double rho_f, double mu, std::size_t nb,
                              double* __restrict f, double* __restrict reo) {
   const double kmu = 3.0 * std::numbers::pi * mu;
+  const double rho_mu = rho_f / mu;  // [s/m^2] one division per call, not one per particle
   std::size_t bad = 0;
   for (std::size_t b = 0; b < nb; ++b) {
     const double rx = uf0[b] - vp[3 * b], ry = uf1[b] - vp[3 * b + 1], rz = uf2[b] - vp[3 * b + 2];
     // Re_p = rho_f |u_f - u_p| d / mu (DESIGN section 5), computed once, used by the law.
-    const double re = rho_f * std::sqrt(rx * rx + ry * ry + rz * rz) * d[b] / mu;
+    const double re = rho_mu * std::sqrt(rx * rx + ry * ry + rz * rz) * d[b];
     // F = 3 pi mu d (u_f - u_p) f(Re_p) (paper eq. 3 times the law's correction).
     const double k = kmu * d[b] * drag_factor_t<law>(re);
     const double fx = k * rx, fy = k * ry, fz = k * rz;
@@ -736,146 +738,157 @@ inline std::size_t exchange_block(const Mesh& mesh, const View3& u, const View3&
 
 // ---------------------------------------------------------------------------------------------
 // Fused exchange on a grid whose three axes are uniform (AxisLocator::uniform; the default and
-// the reference cases), without the gradient. Per block of kBlock particles two loops instead of
-// seven: (1) per particle the stencils of the three axes in registers (face and centre lattice
-// of an axis both from one s = (x - x0)/h: they differ by half a cell), the 24 corner loads
-// (vector gathers) and the three interpolants; (2) Re_p, the drag law and the force. A block
-// whose particles all lie at least one cell inside the box (checked first, one short vectorised
-// loop) takes loop (1) with the boundary rules dropped (interior_stencil below); any other block
-// takes it with every rule (uniform_stencil). The arithmetic is that of axis_block_uniform,
-// interp_block and exchange_block, expression for expression and in the same order, so the
-// results are the same bits as the block path (tests/coupling/test_fast_paths.py compares them
-// bit for bit). What goes: the ten stencil arrays per axis that the block path stores and
-// reloads, and (interior) the clamps, ghost selects and 64-bit index multiplies. Splitting the
-// drag off into loop (2) keeps loop (1) within the 32 vector registers (one loop for everything
-// spilled and was slower). Graded axes and the velocity gradient keep the block path.
+// the reference cases), without the gradient. Per block of kBlock particles two loops: (1) per
+// particle the stencils of the three axes in registers (the face and the centre lattice of an
+// axis both from one s = (x - x0)/h: they differ by half a cell), the 24 corner loads (vector
+// gathers) and the three interpolants; (2) Re_p, the drag law and the force (drag_rows, shared
+// with the block path). A block whose particles all lie at least one cell inside the box
+// (checked first, one short vectorised loop; the rule for a stream) takes loop (1) without the
+// boundary rules (interior_point below); any other block takes it with every rule
+// (uniform_point). The two give the same bits for a point inside: every operation of
+// uniform_point that interior_point leaves out is a no-op there (shown at each). Splitting the
+// drag off into loop (2) keeps loop (1) within the 32 vector registers.
+//
+// Interpolant (the contract's trilinear interpolation on each component's own lattice): nested
+// linear interpolation a + t (b - a), along x on the four rows of the 8 corners, then y, then z:
+// 7 lerps of 2 operations, and only the upper weight t of each axis. The same interpolant as the
+// block path's weighted sum sum_q w_q a_q (interp_block, kept for graded axes and the gradient,
+// whose derivatives need the weights), with rounding differences of a few ulp. Measured: 284
+// instructions per 8 particles in loop (1) with the weights, the clamps of s + 1 and the int
+// conversions of the block path's stencils.
+
+// A value the optimiser cannot see through (a volatile round trip; call it outside loops). Clamp
+// bounds go through it: with a literal bound GCC 12 threads the clamped constant through the
+// int conversion that follows, the loop body is left with a branch, and it does not vectorise
+// ("control flow in loop"; the loops below then run scalar, 2-4x slower).
+inline double unfolded(double v) {
+  volatile double w = v;
+  return w;
+}
 
 // The constants of one uniform axis, copied out of the AxisLocator so the loop reads locals.
+using I64 = std::int64_t;
 struct UniformAxis {
   double x0 = 0.0, ih = 0.0, sn = 0.0;  // [m], [1/m], [-] origin, 1/h, number of cells
-  std::int64_t nm1 = 0, n = 0, lo_idx = 0, hi_idx = 0;  // 64-bit: one vector width in the loop
+  I64 nm1 = 0, lo_idx = 0, hi_idx = 0;  // 64-bit: one vector width in the loop
   double lo_g = 1.0, hi_g = 1.0;
+  double minus1 = -1.0, zero = 0.0;  // [-] clamp bounds, through unfolded()
   explicit UniformAxis(const AxisLocator& A)
-      : x0(A.x0), ih(A.inv_h), sn(static_cast<double>(A.n)), nm1(A.n - 1), n(A.n),
-        lo_idx(A.lo_idx), hi_idx(A.hi_idx), lo_g(A.lo_g), hi_g(A.hi_g) {}
+      : x0(A.x0), ih(A.inv_h), sn(static_cast<double>(A.n)), nm1(A.n - 1), lo_idx(A.lo_idx),
+        hi_idx(A.hi_idx), lo_g(A.lo_g), hi_g(A.hi_g), minus1(unfolded(-1.0)), zero(unfolded(0.0)) {}
 };
 
-// Value stencils of one point on a uniform axis: face lattice (nodes f, f + 1, weights fw0, fw1)
-// and centre lattice (nodes c0, c1 resolved to interior indices, ghost factor folded into cw0,
-// cw1). The arithmetic of axis_block_uniform, statement for statement (see there for why each
-// clamp is where it is).
-struct UniformStencil {
-  std::int64_t f, c0, c1;
-  double fw0, fw1, cw0, cw1;
+// s = (x - x0)/h. The "+ 0.0" (exact; the compiler keeps it because signed zeros are honoured)
+// fixes the rounding of s in both paths: without it GCC may fuse the product into a later
+// subtraction in one path and not in the other.
+inline double axis_coordinate(double x0, double ih, double x) { return (x - x0) * ih + 0.0; }
+
+// floor for |s| < 2^62 from the truncating conversion (std::floor does not vectorise without
+// -fno-trapping-math): trunc(s), one less where that is above s.
+inline double floor_of(double s) {
+  const double c = static_cast<double>(static_cast<I64>(s)), cm = c - 1.0;
+  return c > s ? cm : c;  // no arithmetic in the arms: GCC if-converts only plain selects
+}
+
+// Linear interpolation between a (t = 0) and b (t = 1).
+inline double lerp(double a, double b, double t) { return a + t * (b - a); }
+
+// The interpolant from the 8 corner values a[qz][qy][qx]: along x on each row, then y, then z.
+inline double trilerp(double a000, double a001, double a010, double a011, double a100,
+                      double a101, double a110, double a111, double tx, double ty, double tz) {
+  const double l00 = lerp(a000, a001, tx), l01 = lerp(a010, a011, tx);
+  const double l10 = lerp(a100, a101, tx), l11 = lerp(a110, a111, tx);
+  return lerp(lerp(l00, l01, ty), lerp(l10, l11, ty), tz);
+}
+
+// Stencils of one point on a uniform axis, with every boundary rule. Face lattice: nodes f, f + 1
+// at s = f, f + 1, upper weight t. Centre lattice: nodes at s = i + 1/2; lower node c0, upper c1
+// resolved to interior indices with the ghost factors g0, g1 (wall -1, free and periodic +1),
+// upper weight tc. s is clamped to [-1, n + 1] (beyond, every weight is clamped anyway; also NaN
+// -> -1), nodes to the lattice, weights to [0, 1] (a point beyond the last node takes its value).
+struct AxisPoint {
+  I64 f, c0, c1;
+  double t, tc, g0, g1;
 };
 
-inline UniformStencil uniform_stencil(const UniformAxis A, double x) {
-  UniformStencil S;
-  double s = (x - A.x0) * A.ih;
-  s = s > -1.0 ? s : -1.0;
+inline AxisPoint uniform_point(const UniformAxis& A, double x) {
+  AxisPoint P;
+  double s = axis_coordinate(A.x0, A.ih, x);
+  s = s > A.minus1 ? s : A.minus1;
   s = s < A.sn + 1.0 ? s : A.sn + 1.0;
-  std::int64_t c = static_cast<std::int64_t>(s + 1.0) - 1;
-  c = c < 0 ? 0 : c;
-  c = c > A.nm1 ? A.nm1 : c;
-  double t = s - static_cast<double>(c);
+  double f = floor_of(s);
+  f = f < A.zero ? A.zero : f;
+  f = f > static_cast<double>(A.nm1) ? static_cast<double>(A.nm1) : f;
+  double t = s - f;
   t = t < 0.0 ? 0.0 : t;
   t = t > 1.0 ? 1.0 : t;
-  S.f = c;
-  S.fw0 = 1.0 - t;
-  S.fw1 = t;
-  const double sc = s - 0.5;  // centre-lattice coordinate: node i at s = i + 1/2
-  std::int64_t i0 = static_cast<std::int64_t>(sc + 1.0) - 1;
-  i0 = i0 < -1 ? -1 : i0;
-  i0 = i0 > A.nm1 ? A.nm1 : i0;
-  double tc = sc - static_cast<double>(i0);
+  const double sc = s - 0.5;
+  double c = floor_of(sc);
+  c = c < A.minus1 ? A.minus1 : c;
+  c = c > static_cast<double>(A.nm1) ? static_cast<double>(A.nm1) : c;
+  double tc = sc - c;
   tc = tc < 0.0 ? 0.0 : tc;
   tc = tc > 1.0 ? 1.0 : tc;
-  const std::int64_t i1 = i0 + 1;
-  const bool below = i0 < 0, above = i1 >= A.n;
-  const double g0 = below ? A.lo_g : 1.0, g1 = above ? A.hi_g : 1.0;
-  S.c0 = below ? A.lo_idx : i0;
-  S.c1 = above ? A.hi_idx : i1;
-  S.cw0 = g0 * (1.0 - tc);
-  S.cw1 = g1 * tc;
-  return S;
+  const I64 c0 = static_cast<I64>(c), c1 = c0 + 1;
+  const bool below = c0 < 0, above = c1 > A.nm1;
+  P.f = static_cast<I64>(f);
+  P.t = t;
+  P.c0 = below ? A.lo_idx : c0;
+  P.c1 = above ? A.hi_idx : c1;
+  P.g0 = below ? A.lo_g : 1.0;
+  P.g1 = above ? A.hi_g : 1.0;
+  P.tc = tc;
+  return P;
 }
 
-// Trilinear value from the 8 corners (rows (qz, qy), two nodes along x each): interp_block's
-// sums in interp_block's order.
-using I64 = std::int64_t;
-inline double trilinear_value(const double* __restrict data, I64 sk, I64 sj, I64 si, I64 ix0,
-                              I64 ix1, double wx0, double wx1, I64 iy0, I64 iy1, double wy0,
-                              double wy1, I64 iz0, I64 iz1, double wz0, double wz1) {
-  const I64 o0 = ix0 * si, o1 = ix1 * si;
-  const I64 r00 = iz0 * sk + iy0 * sj, r01 = iz0 * sk + iy1 * sj;
-  const I64 r10 = iz1 * sk + iy0 * sj, r11 = iz1 * sk + iy1 * sj;
-  const double a000 = data[r00 + o0], a001 = data[r00 + o1], a010 = data[r01 + o0],
-               a011 = data[r01 + o1];
-  const double a100 = data[r10 + o0], a101 = data[r10 + o1], a110 = data[r11 + o0],
-               a111 = data[r11 + o1];
-  return trilinear_blend(a000, a001, a010, a011, a100, a101, a110, a111, wx0, wx1, wy0, wy1, wz0, wz1);
+// The interpolant of one component with every rule: nodes (x0, x1), (y0, y1), (z0, z1) and their
+// ghost factors (1 on the component's own face lattice). The factors are +-1, so each product
+// g a is exact, and is the stored value itself where no ghost is involved.
+inline double trilerp_general(const double* __restrict d, I64 sk, I64 sj, I64 si, I64 x0, I64 x1,
+                              double gx0, double gx1, double tx, I64 y0, I64 y1, double gy0,
+                              double gy1, double ty, I64 z0, I64 z1, double gz0, double gz1,
+                              double tz) {
+  const I64 r00 = z0 * sk + y0 * sj, r01 = z0 * sk + y1 * sj;
+  const I64 r10 = z1 * sk + y0 * sj, r11 = z1 * sk + y1 * sj;
+  const I64 o0 = x0 * si, o1 = x1 * si;
+  const double g00 = gz0 * gy0, g01 = gz0 * gy1, g10 = gz1 * gy0, g11 = gz1 * gy1;
+  return trilerp(g00 * gx0 * d[r00 + o0], g00 * gx1 * d[r00 + o1], g01 * gx0 * d[r01 + o0],
+                 g01 * gx1 * d[r01 + o1], g10 * gx0 * d[r10 + o0], g10 * gx1 * d[r10 + o1],
+                 g11 * gx0 * d[r11 + o0], g11 * gx1 * d[r11 + o1], tx, ty, tz);
 }
 
-// The same stencils for a point at least one cell inside the box on this axis, 1 <= s <= n - 1:
-// then the clamps of s, of the cells and of the centre node are provably no-ops (s + 1 in [2, n]
-// and sc + 1 in [1.5, n - 0.5] truncate into [1, n] and [1, n - 1] even where the addition rounds
-// up), the centre nodes are interior (no ghost: factors 1, c1 = c0 + 1) and only the weight clamps
-// remain (a rounded-up s + 1 makes t = s - c a hair negative). Same values, same bits, a third of
-// the operations. The node indices come back as doubles (exact integers) for the offsets below.
-struct InteriorStencil {
-  double f, c0;  // [-] face and centre lower node, exact integers
-  double fw0, fw1, cw0, cw1;
+// The stencils of a point at least one cell inside the box on this axis, 1 <= s <= n - 1: then
+// the clamps of uniform_point are no-ops (f = floor(s) in [1, n - 1], c = floor(s - 1/2) in
+// [0, n - 2], no ghost node), t = s - f and tc = (s - 1/2) - c are exact and in [0, 1), and the
+// truncation is the floor (s > 0). The same bits as uniform_point in half the operations. The
+// nodes come back as doubles (exact integers) for the offsets below.
+struct InteriorPoint {
+  double f, c0;  // [-] face and centre lower node
+  double t, tc;  // [-] upper weights
 };
 
-inline InteriorStencil interior_stencil(double x0, double ih, double x) {
-  InteriorStencil S;
-  // "+ 0.0" (exact for s >= 1, and kept by the compiler, which honours signed zeros) stops the
-  // product from being fused into the subtractions below: an FMA there would round differently
-  // from the general path, where the clamps of s stand in between
-  const double s = (x - x0) * ih + 0.0;
-  const double c = static_cast<double>(static_cast<std::int64_t>(s + 1.0) - 1);
-  double t = s - c;
-  t = t < 0.0 ? 0.0 : t;
-  t = t > 1.0 ? 1.0 : t;
-  S.f = c;
-  S.fw0 = 1.0 - t;
-  S.fw1 = t;
+inline InteriorPoint interior_point(double x0, double ih, double x) {
+  const double s = axis_coordinate(x0, ih, x);
+  const double f = static_cast<double>(static_cast<I64>(s));
   const double sc = s - 0.5;
-  const double i0 = static_cast<double>(static_cast<std::int64_t>(sc + 1.0) - 1);
-  double tc = sc - i0;
-  tc = tc < 0.0 ? 0.0 : tc;
-  tc = tc > 1.0 ? 1.0 : tc;
-  S.c0 = i0;
-  S.cw0 = 1.0 - tc;  // = g0 (1 - tc) with g0 = 1: the same bits
-  S.cw1 = tc;
-  return S;
+  const double c = static_cast<double>(static_cast<I64>(sc));
+  return {f, c, s - f, sc - c};
 }
 
-// Trilinear value with the corner nodes (i0, i0 + 1) on every axis, i.e. the 8 corners at
-// fixed offsets {0, si} + {0, sj} + {0, sk} from the lower corner; that corner's offset
-// i si + j sj + k sk is formed in doubles (exact integers below 2^53; the vector unit has no
-// cheap 64-bit multiply), and each corner is a gather from its own shifted base pointer with the
-// one index vector. Sums as in trilinear_value.
-inline double trilinear_interior(const double* __restrict d000, const double* __restrict d001,
-                                 const double* __restrict d010, const double* __restrict d011,
-                                 const double* __restrict d100, const double* __restrict d101,
-                                 const double* __restrict d110, const double* __restrict d111,
-                                 double sk, double sj, double si, double ix, double wx0,
-                                 double wx1, double iy, double wy0, double wy1, double iz,
-                                 double wz0, double wz1) {
-  const std::int64_t o = static_cast<std::int64_t>(iz * sk + (iy * sj + ix * si));
-  const double a000 = d000[o], a001 = d001[o], a010 = d010[o], a011 = d011[o];
-  const double a100 = d100[o], a101 = d101[o], a110 = d110[o], a111 = d111[o];
-  return trilinear_blend(a000, a001, a010, a011, a100, a101, a110, a111, wx0, wx1, wy0, wy1, wz0, wz1);
-}
-
-// The 8 shifted base pointers of one field for trilinear_interior.
+// The 8 corners of a cell of one field at fixed offsets {0, si} + {0, sj} + {0, sk} from the
+// lower corner: 8 base pointers shifted by those offsets, so the 8 loads (vector gathers) share
+// one index vector, the lower corner's offset i si + j sj + k sk, formed in doubles (exact
+// integers below 2^53; the vector unit has no cheap 64-bit multiply).
 struct Corners {
   const double* d[8];
   double sk, sj, si;
-  explicit Corners(const double* data, std::int64_t k, std::int64_t j, std::int64_t i)
+  explicit Corners(const double* data, I64 k, I64 j, I64 i)
       : sk(static_cast<double>(k)), sj(static_cast<double>(j)), si(static_cast<double>(i)) {
     for (int q = 0; q < 8; ++q) d[q] = data + ((q & 4) ? k : 0) + ((q & 2) ? j : 0) + ((q & 1) ? i : 0);
+  }
+  double value(double ix, double iy, double iz, double tx, double ty, double tz) const {
+    const I64 o = static_cast<I64>(iz * sk + (iy * sj + ix * si));
+    return trilerp(d[0][o], d[1][o], d[2][o], d[3][o], d[4][o], d[5][o], d[6][o], d[7][o], tx, ty, tz);
   }
 };
 
@@ -899,43 +912,37 @@ inline std::size_t exchange_uniform_range(
   for (std::size_t b0 = q0; b0 < q1; b0 += kBlock) {
     const std::size_t nb = std::min(kBlock, q1 - b0);
     const double* __restrict p = pos + 3 * b0;
-    // pass 1: stencils and the three interpolants, in registers; a block whose particles are all
-    // at least a cell inside the box on every axis (the rule for a stream) by the short stencils
-    std::int64_t outside = 0;  // 64-bit like the coordinates: one vector width in this loop
+    // pass 1: stencils and the three interpolants, in registers
+    I64 outside = 0;  // 64-bit like the coordinates: one vector width in this loop
     for (std::size_t b = 0; b < nb; ++b) {
-      const double sx = (p[3 * b] - AX.x0) * AX.ih, sy = (p[3 * b + 1] - AY.x0) * AY.ih,
-                   sz = (p[3 * b + 2] - AZ.x0) * AZ.ih;
+      const double sx = axis_coordinate(AX.x0, AX.ih, p[3 * b]),
+                   sy = axis_coordinate(AY.x0, AY.ih, p[3 * b + 1]),
+                   sz = axis_coordinate(AZ.x0, AZ.ih, p[3 * b + 2]);
       const bool in = (sx >= 1.0) & (sx <= AX.sn - 1.0) & (sy >= 1.0) & (sy <= AY.sn - 1.0) &
                       (sz >= 1.0) & (sz <= AZ.sn - 1.0);  // false for NaN
       outside |= in ? 0 : 1;
     }
-    if (outside == 0) {  // interior block: same bits by interior_stencil / trilinear_interior
+    if (outside == 0) {
+      // u on the x-faces (centres across), v on the y-faces, w on the z-faces
       for (std::size_t b = 0; b < nb; ++b) {
-        const InteriorStencil X = interior_stencil(AX.x0, AX.ih, p[3 * b]);
-        const InteriorStencil Y = interior_stencil(AY.x0, AY.ih, p[3 * b + 1]);
-        const InteriorStencil Z = interior_stencil(AZ.x0, AZ.ih, p[3 * b + 2]);
-        ufb[0][b] = trilinear_interior(U.d[0], U.d[1], U.d[2], U.d[3], U.d[4], U.d[5], U.d[6], U.d[7],
-                                       U.sk, U.sj, U.si, X.f, X.fw0, X.fw1, Y.c0, Y.cw0, Y.cw1,
-                                       Z.c0, Z.cw0, Z.cw1);
-        ufb[1][b] = trilinear_interior(V.d[0], V.d[1], V.d[2], V.d[3], V.d[4], V.d[5], V.d[6], V.d[7],
-                                       V.sk, V.sj, V.si, X.c0, X.cw0, X.cw1, Y.f, Y.fw0, Y.fw1,
-                                       Z.c0, Z.cw0, Z.cw1);
-        ufb[2][b] = trilinear_interior(W.d[0], W.d[1], W.d[2], W.d[3], W.d[4], W.d[5], W.d[6], W.d[7],
-                                       W.sk, W.sj, W.si, X.c0, X.cw0, X.cw1, Y.c0, Y.cw0, Y.cw1,
-                                       Z.f, Z.fw0, Z.fw1);
+        const InteriorPoint X = interior_point(AX.x0, AX.ih, p[3 * b]);
+        const InteriorPoint Y = interior_point(AY.x0, AY.ih, p[3 * b + 1]);
+        const InteriorPoint Z = interior_point(AZ.x0, AZ.ih, p[3 * b + 2]);
+        ufb[0][b] = U.value(X.f, Y.c0, Z.c0, X.t, Y.tc, Z.tc);
+        ufb[1][b] = V.value(X.c0, Y.f, Z.c0, X.tc, Y.t, Z.tc);
+        ufb[2][b] = W.value(X.c0, Y.c0, Z.f, X.tc, Y.tc, Z.t);
       }
     } else {
       for (std::size_t b = 0; b < nb; ++b) {
-        const UniformStencil X = uniform_stencil(AX, p[3 * b]);
-        const UniformStencil Y = uniform_stencil(AY, p[3 * b + 1]);
-        const UniformStencil Z = uniform_stencil(AZ, p[3 * b + 2]);
-        // u on the x-faces (centres across), v on the y-faces, w on the z-faces
-        ufb[0][b] = trilinear_value(ud, usk, usj, usi, X.f, X.f + 1, X.fw0, X.fw1, Y.c0, Y.c1,
-                                    Y.cw0, Y.cw1, Z.c0, Z.c1, Z.cw0, Z.cw1);
-        ufb[1][b] = trilinear_value(vd, vsk, vsj, vsi, X.c0, X.c1, X.cw0, X.cw1, Y.f, Y.f + 1,
-                                    Y.fw0, Y.fw1, Z.c0, Z.c1, Z.cw0, Z.cw1);
-        ufb[2][b] = trilinear_value(wd, wsk, wsj, wsi, X.c0, X.c1, X.cw0, X.cw1, Y.c0, Y.c1,
-                                    Y.cw0, Y.cw1, Z.f, Z.f + 1, Z.fw0, Z.fw1);
+        const AxisPoint X = uniform_point(AX, p[3 * b]);
+        const AxisPoint Y = uniform_point(AY, p[3 * b + 1]);
+        const AxisPoint Z = uniform_point(AZ, p[3 * b + 2]);
+        ufb[0][b] = trilerp_general(ud, usk, usj, usi, X.f, X.f + 1, 1.0, 1.0, X.t, Y.c0, Y.c1,
+                                    Y.g0, Y.g1, Y.tc, Z.c0, Z.c1, Z.g0, Z.g1, Z.tc);
+        ufb[1][b] = trilerp_general(vd, vsk, vsj, vsi, X.c0, X.c1, X.g0, X.g1, X.tc, Y.f, Y.f + 1,
+                                    1.0, 1.0, Y.t, Z.c0, Z.c1, Z.g0, Z.g1, Z.tc);
+        ufb[2][b] = trilerp_general(wd, wsk, wsj, wsi, X.c0, X.c1, X.g0, X.g1, X.tc, Y.c0, Y.c1,
+                                    Y.g0, Y.g1, Y.tc, Z.f, Z.f + 1, 1.0, 1.0, Z.t);
       }
     }
     // pass 2: Re_p, the drag law and the force (exchange_block's loop)
@@ -1119,11 +1126,84 @@ inline void cell_block_t(const Mesh& mesh, const double* __restrict pos,
   }
 }
 
-inline void cell_block(const Mesh& mesh, const double* pos, const double* scale,
+// The host cell on a uniform axis by arithmetic, i = floor((x - x0)/h), and the fraction t = s -
+// i of s = (x - x0)/h folded into the running min and max (tmin, tmax) of the point's three axes
+// (t = 0 outside the axis and for NaN). Where 1e-9 < t < 1 - 1e-9 that is the cell of the exact
+// face test: the faces lie within 1e-12 h of x0 + i h (AxisLocator::uniform) and s carries a few
+// ulp of rounding (< 1e-12 for n < 10^3 cells), so such a point is on the same side of the stored
+// face as of x0 + i h. (Min and max, not min(t, 1 - t): arithmetic on t here, next to the 32-bit
+// cells, stopped GCC 12's vectoriser.)
+inline int cell_of_uniform(double x, double x0, double ih, double sn, double zero, double& tmin,
+                           double& tmax) {
+  double s = (x - x0) * ih;
+  s = s > zero ? s : zero;  // also NaN -> 0, t = 0 (zero = 0 through unfolded())
+  s = s < sn ? s : sn;
+  const int c = static_cast<int>(s);
+  const double t = s - static_cast<double>(c);
+  tmin = tmin < t ? tmin : t;
+  tmax = tmax > t ? tmax : t;
+  return c;
+}
+
+// cell_block_t on three uniform axes: the cells by arithmetic (cell_of_uniform), the rest as
+// there. Returns false if a point lies within 1e-9 of a cell from a face (or outside the box):
+// the caller then redoes the block by cell_block_t, which gives the same cells, and so the same
+// bits, for every other point. 2.2 against 5.4 ns per particle (a stream on the default grid).
+template <bool scaled>
+inline bool cell_block_uniform(const Mesh& mesh, const double* __restrict pos,
+                               const double* __restrict scale, const double* __restrict force,
+                               std::size_t nb, double rho_f, std::uint32_t* __restrict hb,
+                               double* __restrict cb, double* __restrict db) {
+  const double inv_rho = 1.0 / rho_f;
+  const AxisLocator &X = mesh.ax[0], &Y = mesh.ax[1], &Z = mesh.ax[2];
+  const double* __restrict wx = X.w.data();
+  const double* __restrict wy = Y.w.data();
+  const double* __restrict wz = Z.w.data();
+  const std::uint32_t nx = static_cast<std::uint32_t>(mesh.nx), ny = static_cast<std::uint32_t>(mesh.ny);
+  const double x0x = X.x0, x0y = Y.x0, x0z = Z.x0;
+  const double ihx = X.inv_h, ihy = Y.inv_h, ihz = Z.inv_h;
+  // clamp bounds through unfolded(): (int)(double)n = n would be threaded like a literal
+  const double snx = unfolded(X.n), sny = unfolded(Y.n), snz = unfolded(Z.n);
+  const double zero = unfolded(0.0);
+  // the fractions go to arrays and are tested after the loop: a reduction or a comparison
+  // result beside the 32-bit cells inside it stopped GCC 12's vectoriser
+  alignas(64) double tminb[kBlock], tmaxb[kBlock];
+  for (std::size_t b = 0; b < nb; ++b) {
+    double tmin = 1.0, tmax = 0.0;
+    const int i = cell_of_uniform(pos[3 * b], x0x, ihx, snx, zero, tmin, tmax);
+    const int j = cell_of_uniform(pos[3 * b + 1], x0y, ihy, sny, zero, tmin, tmax);
+    const int k = cell_of_uniform(pos[3 * b + 2], x0z, ihz, snz, zero, tmin, tmax);
+    tminb[b] = tmin;
+    tmaxb[b] = tmax;
+    const std::uint32_t h = static_cast<std::uint32_t>(i) +
+                            nx * (static_cast<std::uint32_t>(j) + ny * static_cast<std::uint32_t>(k));
+    const double vol = wx[i] * wy[j] * wz[k];
+    double sc = 1.0;
+    if constexpr (scaled) sc = scale[b];
+    const double c = -sc * 1.0 * inv_rho / vol;
+    hb[b] = h;
+    cb[b] = c;
+    for (int a = 0; a < 3; ++a) db[3 * b + a] = 0.0 + (c * force[3 * b + a]) * vol * rho_f;
+  }
+  double lo = 1.0, hi = 0.0;
+  for (std::size_t b = 0; b < nb; ++b) {
+    lo = lo < tminb[b] ? lo : tminb[b];
+    hi = hi > tmaxb[b] ? hi : tmaxb[b];
+  }
+  return (lo > 1e-9) & (hi < 1.0 - 1e-9);
+}
+
+// Host cells, coefficients and deposited forces of nb particles (every axis exact1).
+inline void cell_block(const Mesh& mesh, bool uniform, const double* pos, const double* scale,
                        const double* force, std::size_t nb, double rho_f, std::uint32_t* hb,
                        double* cb, double* db) {
-  if (scale) cell_block_t<true>(mesh, pos, scale, force, nb, rho_f, hb, cb, db);
-  else cell_block_t<false>(mesh, pos, scale, force, nb, rho_f, hb, cb, db);
+  if (scale) {
+    if (!uniform || !cell_block_uniform<true>(mesh, pos, scale, force, nb, rho_f, hb, cb, db))
+      cell_block_t<true>(mesh, pos, scale, force, nb, rho_f, hb, cb, db);
+  } else {
+    if (!uniform || !cell_block_uniform<false>(mesh, pos, scale, force, nb, rho_f, hb, cb, db))
+      cell_block_t<false>(mesh, pos, scale, force, nb, rho_f, hb, cb, db);
+  }
 }
 
 // Add the reaction -F_p * scale_p / (V_c rho_f) [m/s^2] of N particles into the cell-centred
@@ -1131,12 +1211,14 @@ inline void cell_block(const Mesh& mesh, const double* pos, const double* scale,
 // step over which the force acted (1 for a particle present for the whole step; null = 1).
 //
 // One thread, in blocks of kBlock particles: first the targets of the block (the "cell" deposit's
-// host cells in one vectorised pass), prefetching the body-force entries they will update so that
-// the cache misses of a scattered stream overlap, then the additions in particle-index order.
-// Every cell therefore receives its contributions in index order: the same bits for any thread
-// count. (A threaded version, z-slabs per thread each scanning all particles, cost more than it
-// saved: ~10 ns per particle serial against one PISO step of >= 0.1 s; on the shared 2-vCPU
-// machine its barriers made it 3-10x slower, benchmarks/coupling/results_exchange.md.)
+// host cells in one vectorised pass, by arithmetic on uniform axes), prefetching the body-force
+// entries they will update so that the cache misses of a scattered stream overlap, then the
+// additions in particle-index order. Every cell therefore receives its contributions in index
+// order: the same bits for any thread count. (A threaded version, z-slabs per thread each
+// scanning all particles, cost more than it saved: on the shared 2-vCPU machine its barriers made
+// it 3-10x slower, benchmarks/coupling/results_exchange.md; measured again on a quiet machine with
+// the host cells computed in parallel first: 10.3 against 6.3 ns per particle at 1e4 particles,
+// 7.0 against 6.9 at 1e5.)
 inline DepositStats deposit(const Mesh& mesh, std::size_t n, const double* pos, const double* force,
                             const double* scale, double rho_f, bool trilinear, double* bf,
                             DepositScratch& scr) {
@@ -1148,6 +1230,7 @@ inline DepositStats deposit(const Mesh& mesh, std::size_t n, const double* pos, 
   double* dep = scr.dep.data();
   scr.touched.reserve(scr.touched.size() + (trilinear ? 8 : 1) * n);
   const bool fast_cell = !trilinear && mesh.ax[0].exact1 && mesh.ax[1].exact1 && mesh.ax[2].exact1;
+  const bool uniform = mesh.ax[0].uniform && mesh.ax[1].uniform && mesh.ax[2].uniform;
   const std::uint8_t* solid = mesh.solid.data();
   for (std::size_t q0 = 0; q0 < n; q0 += kBlock) {
     const std::size_t q1 = std::min(n, q0 + kBlock);
@@ -1159,7 +1242,7 @@ inline DepositStats deposit(const Mesh& mesh, std::size_t n, const double* pos, 
       alignas(64) std::uint32_t hb[kBlock];
       alignas(64) double cb[kBlock], db[3 * kBlock];
       const std::size_t nb = q1 - q0;
-      cell_block(mesh, pos + 3 * q0, scale ? scale + q0 : nullptr, force + 3 * q0, nb, rho_f, hb,
+      cell_block(mesh, uniform, pos + 3 * q0, scale ? scale + q0 : nullptr, force + 3 * q0, nb, rho_f, hb,
                  cb, db);
       bool any_solid = false;
       for (std::size_t b = 0; b < nb; ++b) {

@@ -119,7 +119,7 @@ def test_schiller_naumann_power_accuracy():
     numpy's power in 1 + 0.15 Re^0.687 over Re in [1e-30, 1000): relative error <= 1.5e-15. Bound:
     the rounding of y = 0.687 ln Re (|y| <= 4.75) carries |y| eps ~ 5e-16 into exp(y); the series
     truncations are < 1e-17; measured <= 7 ulp of the factor. Special values: Re = 0 -> 1, NaN ->
-    NaN, Re >= 1000 -> Newton 0.44 Re / 24 exactly as written, inf -> inf."""
+    NaN, Re >= 1000 -> Newton (0.44 / 24) Re exactly as written, inf -> inf."""
     rng = np.random.default_rng(13)
     re = np.concatenate([np.logspace(-30, np.log10(999.999), 4000), rng.uniform(0, 1000, 4000),
                          [1.0, 2.0, 0.5, 1e-300, 5e-324]])
@@ -129,7 +129,7 @@ def test_schiller_naumann_power_accuracy():
     assert _coupling.drag_factor("schiller_naumann", 0.0) == 1.0
     assert np.isnan(_coupling.drag_factor("schiller_naumann", float("nan")))
     for r in (1000.0, 2500.0, float("inf")):
-        assert _coupling.drag_factor("schiller_naumann", r) == 0.44 * r / 24.0
+        assert _coupling.drag_factor("schiller_naumann", r) == (0.44 / 24.0) * r
 
 
 def _uniform_flow_at_rest_particles(n: int):
@@ -189,14 +189,29 @@ def _edge_points(faces, rng, n_random=700):
     return np.concatenate(pts)
 
 
+def _assert_round_off(a, b, what):
+    """a and b (exchange results) the same to round-off. The fused path interpolates by nested
+    lerps a + t (b - a), the block path by the weighted sum sum_q w_q a_q: both are convex
+    combinations of the 8 corner values with weights in [0, 1], each rounded within a few ulp of
+    the largest corner, so the fluid velocities agree within 1e-14 max|u| (~45 ulp); the force
+    k (u_f - u_p) and Re_p within 1e-12 of their largest value (Re_p = (rho/mu) |r| d in both, the
+    drag factor smooth). A wrong cell, ghost rule or clamp gives O(1) differences."""
+    uf = np.abs(b.fluid_velocity).max()
+    np.testing.assert_allclose(a.fluid_velocity, b.fluid_velocity, rtol=0, atol=1e-14 * uf,
+                               err_msg=f"{what} fluid_velocity")
+    np.testing.assert_allclose(a.force, b.force, rtol=0, atol=1e-12 * np.abs(b.force).max(),
+                               err_msg=f"{what} force")
+    np.testing.assert_allclose(a.re, b.re, rtol=0, atol=1e-12 * np.abs(b.re).max(), err_msg=f"{what} re")
+
+
 @pytest.mark.parametrize("sides", _SIDES)
 @pytest.mark.parametrize("drag", ["stokes", "schiller_naumann"])
-def test_fused_uniform_exchange_bit_identical_to_block_path(sides, drag):
+def test_fused_uniform_exchange_equals_block_path(sides, drag):
     """Fused uniform path (no gradient) against the block path (the same call with gradient=True)
-    on the same uniform grid with solid cells: force, Re_p and fluid velocity must be the same
-    bits (same arithmetic in the same order; tolerance 0) at random points, on faces and centres,
-    next to wall, free and periodic sides, outside the box and inside solid cells. Also without the
-    fluid velocity output (the driver's call). ~1100 points: many blocks and a partial last one."""
+    on the same uniform grid with solid cells, to round-off (_assert_round_off), at random
+    points, on faces and centres, next to wall, free and periodic sides, outside the box and inside
+    solid cells. The driver's call without the fluid velocity output gives the same bits as the
+    call with it. ~1100 points: many blocks and a partial last one."""
     rng = np.random.default_rng(21)
     uni, _ = _uniform_and_nudged()
     nz, ny, nx = (len(f) - 1 for f in uni[::-1])
@@ -214,12 +229,11 @@ def test_fused_uniform_exchange_bit_identical_to_block_path(sides, drag):
     d = rng.uniform(45e-6, 106e-6, len(pts))
     fused = cp.exchange(u, v, w, pts, vel, d)
     block = cp.exchange(u, v, w, pts, vel, d, gradient=True)
-    for name in ("force", "re", "fluid_velocity"):
-        np.testing.assert_array_equal(getattr(fused, name), getattr(block, name), err_msg=name)
+    _assert_round_off(fused, block, drag)
     out = ExchangeResult(np.empty_like(pts), np.empty(len(pts)), None, None)
     cp.exchange_into(u, v, w, pts, vel, d, out)
-    np.testing.assert_array_equal(out.force, block.force)
-    np.testing.assert_array_equal(out.re, block.re)
+    np.testing.assert_array_equal(out.force, fused.force)
+    np.testing.assert_array_equal(out.re, fused.re)
 
 
 @pytest.mark.parametrize("sides", _SIDES)
@@ -282,6 +296,63 @@ def test_exchange_rejects_overlapping_outputs():
     assert np.array_equal(vel, before)
 
 
+def test_cell_deposit_uniform_cells_equal_exact_face_test():
+    """On uniform axes the "cell" deposit finds the host cell by arithmetic, floor((x - x0)/h),
+    and redoes by the table and the exact face test any block with a point within 1e-9 of a cell
+    from a face or outside the box. Each point's force must land in the cell of the exact test
+    (Coupler.locate) at points on faces, one ulp either side, 1e-12 .. 2e-9 of a cell either side,
+    at centres, outside the box; alone (a block of one) and in one call with 2000 random interior
+    points (blocks that do and do not take the fallback): the same cells, and in one call the same
+    array as the sum of the separate deposits to 1e-15 relative (summation order only)."""
+    rng = np.random.default_rng(26)
+    uni, _ = _uniform_and_nudged(n=(12, 10, 14))
+    rho = 1.66
+    cp = Coupler(*uni, density=rho, viscosity=2.23e-5, deposit="cell")
+    nz, ny, nx = cp.shape
+    lo = np.array([f[0] for f in uni])
+    hi = np.array([f[-1] for f in uni])
+    special = []
+    for a, f in enumerate(uni):
+        h = f[1] - f[0]
+        vals = [f, np.nextafter(f, -np.inf), np.nextafter(f, np.inf), 0.5 * (f[1:] + f[:-1]),
+                [f[0] - 0.3 * h, f[-1] + 0.3 * h, f[0] - 5e-3, f[-1] + 5e-3]]
+        for e in (1e-12, 1e-10, 5e-10, 1e-9, 2e-9):
+            vals += [f + e * h, f - e * h]
+        vals = np.concatenate(vals)
+        p = lo + (hi - lo) * rng.random((len(vals), 3))
+        p[:, a] = vals
+        special.append(p)
+    special = np.concatenate(special)
+    cells = cp.locate(special)
+    F = rng.normal(size=(len(special), 3)) * 1e-6
+    total = np.zeros((nz, ny, nx, 3))
+    for q in range(len(special)):
+        bf = np.zeros((nz, ny, nx, 3))
+        cp.deposit(special[q:q + 1], F[q:q + 1], bf)
+        hit = np.argwhere(np.any(bf != 0.0, axis=3))
+        assert hit.tolist() == [cells[q, ::-1].tolist()], (q, special[q])
+        total += bf
+    interior = lo + (hi - lo) * rng.random((2000, 3))
+    Fi = rng.normal(size=(2000, 3)) * 1e-6
+    for pt, ff in zip(interior, Fi):
+        bf = np.zeros((nz, ny, nx, 3))
+        cp.deposit(pt[None], ff[None], bf)
+        total += bf
+    mixed = np.concatenate([interior[:1000], special, interior[1000:]])
+    Fm = np.concatenate([Fi[:1000], F, Fi[1000:]])
+    one_call = np.zeros((nz, ny, nx, 3))
+    cp.deposit(mixed, Fm, one_call)
+    assert np.array_equal(one_call != 0.0, total != 0.0)
+    np.testing.assert_allclose(one_call, total, rtol=1e-15 * 8, atol=1e-15 * np.abs(total).max())
+    interior_only = np.zeros((nz, ny, nx, 3))
+    cp.deposit(interior, Fi, interior_only)  # blocks of interior points: the arithmetic cells
+    ref = np.zeros((nz, ny, nx, 3))
+    ijk = cp.locate(interior)
+    vol = np.prod([np.diff(f)[ijk[:, a]] for a, f in enumerate(uni)], axis=0)
+    np.add.at(ref, (ijk[:, 2], ijk[:, 1], ijk[:, 0]), -Fi / (vol * rho)[:, None])
+    np.testing.assert_allclose(interior_only, ref, rtol=1e-14, atol=1e-15 * np.abs(ref).max())
+
+
 def test_cell_deposit_blocks_with_and_without_solid_hosts():
     """The "cell" deposit adds a block of 64 particles in one loop when every host cell is fluid
     and falls back to the per-particle path when one is solid. On a uniform grid with a body:
@@ -327,13 +398,14 @@ def test_cell_deposit_blocks_with_and_without_solid_hosts():
 
 
 @pytest.mark.parametrize("sides", _SIDES)
-def test_fused_interior_blocks_bit_identical_to_block_path(sides):
+def test_fused_interior_blocks_same_bits_as_general_blocks(sides):
     """Blocks of 64 particles that all lie at least one cell inside the box take the short interior
-    stencils (no clamps, no ghosts, corner offsets in doubles). Bit for bit against the block path
-    (gradient=True) at points that make whole interior blocks: random interior points, points
-    exactly on faces and centres, one ulp either side of faces, and on the edge of the interior
-    test (s = 1 and s = n - 1, and one ulp inside/outside of them); then the same points mixed with
-    boundary points (blocks that take the general stencils). Tolerance 0."""
+    stencils (no clamps, no ghosts, corner offsets in doubles); the others take every boundary
+    rule. A particle must get the same bits whichever its block: the interior points (random ones,
+    points exactly on faces and centres, one ulp either side of faces, and on the edge of the
+    interior test, s = 1 and s = n - 1 and one ulp inside/outside of them) are exchanged alone
+    (interior blocks) and again with a boundary point in every block (general blocks); tolerance
+    0. Both against the block path (gradient=True) to round-off."""
     rng = np.random.default_rng(25)
     n = (20, 17, 23)
     h = 0.25e-3
@@ -353,12 +425,38 @@ def test_fused_interior_blocks_bit_identical_to_block_path(sides):
     special = np.concatenate(special)
     inner = np.concatenate([lo + (hi - lo) * rng.random((640, 3)), special])
     inner = inner[rng.permutation(len(inner))]
-    pts = np.concatenate([inner, _edge_points(uni, rng, n_random=100)])
-    vel = rng.normal(size=pts.shape)
-    d = rng.uniform(45e-6, 106e-6, len(pts))
+    # the interior points are those that pass the kernel's test 1 <= s <= n - 1 on every axis
+    s = (inner - np.array([f[0] for f in uni])) / h
+    ok = np.all((s >= 1.0) & (s <= np.array(n) - 1.0), axis=1)
+    assert ok.mean() > 0.9
+    inner = inner[ok]
+    edge = _edge_points(uni, rng, n_random=100)
+    se = (edge - np.array([f[0] for f in uni])) / h
+    edge = edge[~np.all((se >= 1.0) & (se <= np.array(n) - 1.0), axis=1)]  # outside the interior
+    # one edge point at the head of each block of 64: every block takes the general stencils
+    m = len(inner)
+    nblk = -(-m // 63)
+    mixed = np.empty((m + nblk, 3))
+    is_inner = np.ones(m + nblk, bool)
+    is_inner[::64] = False
+    mixed[~is_inner] = edge[:nblk]
+    mixed[is_inner] = inner
+    vel = rng.normal(size=(m, 3))
+    d = rng.uniform(45e-6, 106e-6, m)
+    velm = np.zeros((m + nblk, 3))
+    velm[is_inner] = vel
+    dm = np.full(m + nblk, 60e-6)
+    dm[is_inner] = d
     for drag in ("stokes", "schiller_naumann"):
         cp = Coupler(*uni, sides=sides, density=1.66, viscosity=2.23e-5, drag=drag)
-        fused = cp.exchange(u, v, w, pts, vel, d)
-        block = cp.exchange(u, v, w, pts, vel, d, gradient=True)
+        alone = cp.exchange(u, v, w, inner, vel, d)
+        with_edge = cp.exchange(u, v, w, mixed, velm, dm)
         for name in ("force", "re", "fluid_velocity"):
-            np.testing.assert_array_equal(getattr(fused, name), getattr(block, name), err_msg=f"{drag} {name}")
+            np.testing.assert_array_equal(getattr(alone, name), getattr(with_edge, name)[is_inner],
+                                          err_msg=f"{drag} {name}")
+        _assert_round_off(alone, cp.exchange(u, v, w, inner, vel, d, gradient=True), drag)
+        pts = np.concatenate([inner, edge])
+        velp = rng.normal(size=pts.shape)
+        dp = rng.uniform(45e-6, 106e-6, len(pts))
+        _assert_round_off(cp.exchange(u, v, w, pts, velp, dp),
+                          cp.exchange(u, v, w, pts, velp, dp, gradient=True), drag)
