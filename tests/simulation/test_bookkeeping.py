@@ -85,3 +85,21 @@ def test_drag_and_reaction_impulses_cancel(deposit):
     np.testing.assert_allclose(dp_dem, st.impulse_particles, rtol=0, atol=1e-9 * scale)
     dp_gas = _gas_momentum(flow, g) - p_gas0
     np.testing.assert_allclose(dp_gas, st.impulse_gas, rtol=0, atol=1e-6 * scale)
+
+
+def test_id_index_matches_a_sorted_search():
+    """The stepper's id match (a lookup table kept between calls) against an independent search,
+    over calls whose id ranges grow (the table grows) and shrink (stale entries must not leak
+    from one call into the next): the index of each queried id in the id array, -1 if absent."""
+    from powderstream.simulation.coupled import _IdIndex
+
+    rng = np.random.default_rng(5)
+    match = _IdIndex()
+    for top in (50, 10, 5000, 300, 70000, 20):
+        ids = rng.permutation(top)[: max(1, top // 2)]
+        query = rng.integers(0, 2 * top, size=top)
+        got = match(query, ids)
+        where = {int(v): i for i, v in enumerate(ids)}
+        assert got.tolist() == [where.get(int(q), -1) for q in query]
+    assert match(np.array([3, 4]), np.array([], dtype=np.int64)).tolist() == [-1, -1]
+    assert match(np.array([], dtype=np.int64), np.array([1, 2])).tolist() == []

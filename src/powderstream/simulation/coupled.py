@@ -106,6 +106,7 @@ class CoupledStepper:
         self.impulse_gas = np.zeros(3)
         self.impulse_unplaced = np.zeros(3)
         self._buf: ExchangeResult | None = None
+        self._match = _IdIndex()
         #: True while a step is half done (DEM advanced, gas not yet): no checkpoint then
         self.busy = False
 
@@ -153,7 +154,7 @@ class CoupledStepper:
                                        2.0 * dem.radii(), buf)
             force = buf.force
             re = buf.re
-            if not np.all(np.isfinite(force)):
+            if self.coupler.last_nonfinite:  # counted by the kernel: no scan of the forces
                 bad = int(np.flatnonzero(~np.isfinite(force).all(axis=1))[0])
                 raise SimulationError(
                     f"coupling: non-finite drag on particle id {int(ids[bad])} at t = {t0:g} s "
@@ -173,11 +174,11 @@ class CoupledStepper:
         # (removals happen at interval boundaries: the fraction is exact from the step counter).
         felt = np.ones(n)
         if n and len(removals["id"]):
-            k = _match(removals["id"], ids)
+            k = self._match(removals["id"], ids)
             ok = k >= 0
             felt[k[ok]] = np.clip(np.rint((removals["time"][ok] - t0) / h) / nsteps, 0.0, 1.0)
         if n:
-            self.impulse_particles += dt * (force * felt[:, None]).sum(axis=0)
+            self.impulse_particles += dt * (felt @ force)  # sum_p felt_p F_p (one BLAS call)
         if sw["reaction"]:
             # the previous step's reaction (only the cells it wrote); also when no particle is in
             # flight now, else the reaction of particles that have left would still act on the gas
@@ -186,17 +187,25 @@ class CoupledStepper:
             bf = self.flow.body_force
             ids1 = dem.ids()
             pos1 = dem.positions()
-            j = _match(ids, ids1)  # index in the end state of each exchanged particle, or -1
-            present = j >= 0
             # trapezoid over the step: half at the start position, half at the end position;
             # a removed particle: all of its (shortened) impulse at the start position
-            scale0 = np.where(present, 0.5 * felt, felt)
+            if not len(removals["id"]) and len(ids1) >= n and np.array_equal(ids1[:n], ids):
+                # the common step: nobody left and the arrivals were appended, so the exchanged
+                # particles are the first n of the end state and each felt the whole step (the
+                # same values as the general branch, without the id match and the gathers)
+                scale0 = scale1 = np.full(n, 0.5)
+                end_pos, end_force = pos1[:n], force
+            else:
+                j = self._match(ids, ids1)  # index in the end state of each exchanged particle, or -1
+                present = j >= 0
+                scale0 = np.where(present, 0.5 * felt, felt)
+                scale1 = 0.5 * felt[present]
+                end_pos, end_force = pos1[j[present]], force[present]
             cnt, lost = self.coupler.deposit(pos0, force, bf, scale=scale0)
             lost_total = np.array(lost, dtype=float)
             added = self.coupler.last_deposited.copy()
-            if present.any():
-                _, lost1 = self.coupler.deposit(pos1[j[present]], force[present], bf,
-                                                scale=0.5 * felt[present])
+            if len(end_pos):
+                _, lost1 = self.coupler.deposit(end_pos, end_force, bf, scale=scale1)
                 lost_total += lost1
                 added += self.coupler.last_deposited
             self.impulse_unplaced += dt * lost_total
@@ -230,11 +239,25 @@ class CoupledStepper:
         return b
 
 
-def _match(query: np.ndarray, ids: np.ndarray) -> np.ndarray:
-    """Index in ``ids`` of each value of ``query`` (ids unique), -1 where absent."""
-    if len(ids) == 0:
-        return np.full(len(query), -1, dtype=np.int64)
-    order = np.argsort(ids, kind="stable")
-    pos = np.minimum(np.searchsorted(ids[order], query), len(ids) - 1)
-    found = ids[order][pos] == query
-    return np.where(found, order[pos], -1)
+class _IdIndex:
+    """Index in an id array of each id of a query, by a lookup table over the id range that is
+    kept between calls: O(n) per call, no sort (argsort + searchsorted cost ~24 us per call at
+    1300 particles, two calls per coupled step). Ids are unique non-negative integers."""
+
+    def __init__(self) -> None:
+        self._table = np.empty(0, dtype=np.int64)
+
+    def __call__(self, query: np.ndarray, ids: np.ndarray) -> np.ndarray:
+        """Index in ``ids`` of each value of ``query``, -1 where absent."""
+        query = np.asarray(query, dtype=np.int64)
+        if len(ids) == 0 or len(query) == 0:
+            return np.full(len(query), -1, dtype=np.int64)
+        top = int(max(ids.max(), query.max())) + 1
+        if len(self._table) < top:
+            self._table = np.full(max(top, 2 * len(self._table)), -1, dtype=np.int64)
+        table = self._table
+        table[ids] = np.arange(len(ids))
+        out = table[query]
+        table[ids] = -1  # back to all -1 for the next call
+        return out
+
