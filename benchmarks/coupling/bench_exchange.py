@@ -262,11 +262,12 @@ def main():
                     diff = max(diff, float(np.abs(a - b).max() / np.abs(b).max()))
             rec["exchange_max_relative_difference_to_reference"] = diff
             same = True
+            f_same = ks["ref"].f.copy()  # both deposits from the same forces
             for mode in ("cell", "trilinear"):
                 got = []
                 for k in ks.values():
                     k.m.clear(k.bf)
-                    stats = k.m.deposit(k.pos, k.f, k.bf, RHO, mode, k.half)
+                    stats = k.m.deposit(k.pos, f_same, k.bf, RHO, mode, k.half)
                     got.append((k.bf.copy(), np.asarray(stats[2])))
                     k.m.clear(k.bf)
                 same &= np.array_equal(got[0][0], got[1][0]) and np.array_equal(got[0][1], got[1][1])
