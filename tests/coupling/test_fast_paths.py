@@ -260,7 +260,7 @@ def test_fused_uniform_exchange_equals_table_path(sides):
 
 
 def test_fused_uniform_exchange_bit_identical_for_1_and_2_threads():
-    """The fused path on 1 and 2 threads (20000 particles: above the parallel threshold of 8192)
+    """The fused path on 1 and 2 threads (20000 particles: above the parallel threshold of 2048)
     gives the same bits: each particle's arithmetic does not depend on its block or thread."""
     from powderstream._core import _common
 

@@ -193,7 +193,7 @@ def test_deposit_momentum_bookkeeping_and_determinism(graded_grid, mode):
     solid = np.zeros((nz, ny, nx), bool)
     solid[0, :2, :3] = True
     cp = Coupler(*graded_grid, solid=solid, density=1.66, viscosity=2.23e-5, deposit=mode)
-    n = 20000  # many blocks of the kernel, and above the exchange's parallel threshold (8192)
+    n = 20000  # many blocks of the kernel, and above the exchange's parallel threshold (2048)
     pts = np.array([f[0] + (f[-1] - f[0]) * rng.random(n) for f in graded_grid]).T
     F = rng.normal(size=(n, 3)) * 1e-6
     scale = rng.random(n)

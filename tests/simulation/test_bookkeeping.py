@@ -88,16 +88,18 @@ def test_drag_and_reaction_impulses_cancel(deposit):
 
 
 def test_id_index_matches_a_sorted_search():
-    """The stepper's id match (a lookup table kept between calls) against an independent search,
-    over calls whose id ranges grow (the table grows) and shrink (stale entries must not leak
-    from one call into the next): the index of each queried id in the id array, -1 if absent."""
+    """The stepper's id match (a lookup table over the span of the ids, kept between calls) against
+    an independent search, over calls whose id ranges grow (the table grows), shrink and move
+    (stale entries must not leak from one call into the next), with queried ids below and above
+    the ids at hand: the index of each queried id in the id array, -1 if absent."""
     from powderstream.simulation.coupled import _IdIndex
 
     rng = np.random.default_rng(5)
     match = _IdIndex()
-    for top in (50, 10, 5000, 300, 70000, 20):
-        ids = rng.permutation(top)[: max(1, top // 2)]
-        query = rng.integers(0, 2 * top, size=top)
+    for top, base in ((50, 0), (10, 0), (5000, 0), (300, 10**6), (70000, 0), (20, 3 * 10**5)):
+        # base: the ids in flight are a window of all ids given (the table spans the window)
+        ids = base + rng.permutation(top)[: max(1, top // 2)]
+        query = base + rng.integers(-top, 2 * top, size=top)
         got = match(query, ids)
         where = {int(v): i for i, v in enumerate(ids)}
         assert got.tolist() == [where.get(int(q), -1) for q in query]

@@ -242,7 +242,7 @@ class CoupledStepper:
 class _IdIndex:
     """Index in an id array of each id of a query, by a lookup table over the id range that is
     kept between calls: O(n) per call, no sort (argsort + searchsorted cost ~24 us per call at
-    1300 particles, two calls per coupled step). Ids are unique non-negative integers."""
+    1300 particles, two calls per coupled step). Ids are unique integers."""
 
     def __init__(self) -> None:
         self._table = np.empty(0, dtype=np.int64)
@@ -252,12 +252,15 @@ class _IdIndex:
         query = np.asarray(query, dtype=np.int64)
         if len(ids) == 0 or len(query) == 0:
             return np.full(len(query), -1, dtype=np.int64)
-        top = int(max(ids.max(), query.max())) + 1
-        if len(self._table) < top:
-            self._table = np.full(max(top, 2 * len(self._table)), -1, dtype=np.int64)
+        # over the span of the ids at hand only (the particles in flight: a window of the ids
+        # ever given, so the table stays small and in cache)
+        lo = int(min(ids.min(), query.min()))
+        span = int(max(ids.max(), query.max())) - lo + 1
+        if len(self._table) < span:
+            self._table = np.full(max(span, 2 * len(self._table)), -1, dtype=np.int64)
         table = self._table
-        table[ids] = np.arange(len(ids))
-        out = table[query]
-        table[ids] = -1  # back to all -1 for the next call
+        table[ids - lo] = np.arange(len(ids))
+        out = table[query - lo]
+        table[ids - lo] = -1  # back to all -1 for the next call
         return out
 
