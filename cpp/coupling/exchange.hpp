@@ -449,7 +449,7 @@ class Mesh {
 // order of waking a team. Measured on a quiet machine (results_exchange.md): a team of two halves
 // the exchange from 2000 particles on (7.8 against 15.0 ns per particle; 7.4 against 20.9 at
 // 8000), and after a gas step, with the fields out of the caches, it still takes a third off
-// (47-60 against 67-70 ns at 9000 particles on the 1M-cell reference grid). Results do not depend
+// (50-60 against 70 ns at 9000 particles on the 1M-cell reference grid). Results do not depend
 // on it (particles are independent). The deposit always runs on one thread (see there).
 inline constexpr std::size_t kParallelMin = 2048;
 // Particles per block of the exchange: the block's stencil arrays (~15 kB) stay in L1.
