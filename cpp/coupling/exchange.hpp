@@ -1076,10 +1076,6 @@ inline int deposit_one(const Mesh& mesh, const double* p, const double* F, doubl
   return m;
 }
 
-// Host cells of nb particles for the "cell" deposit (every axis exact1): linear cell index h,
-// coefficient c = -s 1 / (V_c rho_f) and the force on the gas (c F) V_c rho_f [N], as
-// deposit_one's inline case computes them (the caller checks the solid mask: a byte gather would
-// stop the vectoriser). One loop without calls: vectorised.
 // AxisLocator::cell_fast on plain values (no object, no closure: the loop below then reads locals
 // only, which the vectoriser needs to see that the stores cannot change them).
 inline int cell_of(double x, double x0, double inv_bin, double smax, int nm1, const int* table,
@@ -1090,43 +1086,6 @@ inline int cell_of(double x, double x0, double inv_bin, double smax, int nm1, co
   int c = table[static_cast<int>(s)];
   c += static_cast<int>(x >= xf[c + 1]) & static_cast<int>(c < nm1);
   return c;
-}
-
-template <bool scaled>
-inline void cell_block_t(const Mesh& mesh, const double* __restrict pos,
-                         const double* __restrict scale, const double* __restrict force,
-                         std::size_t nb, double rho_f, std::uint32_t* __restrict hb,
-                         double* __restrict cb, double* __restrict db) {
-  const double inv_rho = 1.0 / rho_f;
-  const AxisLocator &X = mesh.ax[0], &Y = mesh.ax[1], &Z = mesh.ax[2];
-  const double* __restrict xf = X.xf.data();
-  const double* __restrict yf = Y.xf.data();
-  const double* __restrict zf = Z.xf.data();
-  const double* __restrict wx = X.w.data();
-  const double* __restrict wy = Y.w.data();
-  const double* __restrict wz = Z.w.data();
-  const int* __restrict tx = X.table.data();
-  const int* __restrict ty = Y.table.data();
-  const int* __restrict tz = Z.table.data();
-  const std::uint32_t nx = static_cast<std::uint32_t>(mesh.nx), ny = static_cast<std::uint32_t>(mesh.ny);
-  const double x0x = X.x0, x0y = Y.x0, x0z = Z.x0;
-  const double ibx = X.inv_bin, iby = Y.inv_bin, ibz = Z.inv_bin;
-  const double smx = X.smax, smy = Y.smax, smz = Z.smax;
-  const int nmx = X.n - 1, nmy = Y.n - 1, nmz = Z.n - 1;
-  for (std::size_t b = 0; b < nb; ++b) {
-    const int i = cell_of(pos[3 * b], x0x, ibx, smx, nmx, tx, xf);
-    const int j = cell_of(pos[3 * b + 1], x0y, iby, smy, nmy, ty, yf);
-    const int k = cell_of(pos[3 * b + 2], x0z, ibz, smz, nmz, tz, zf);
-    const std::uint32_t h = static_cast<std::uint32_t>(i) +
-                            nx * (static_cast<std::uint32_t>(j) + ny * static_cast<std::uint32_t>(k));
-    const double vol = wx[i] * wy[j] * wz[k];
-    double sc = 1.0;
-    if constexpr (scaled) sc = scale[b];
-    const double c = -sc * 1.0 * inv_rho / vol;
-    hb[b] = h;
-    cb[b] = c;
-    for (int a = 0; a < 3; ++a) db[3 * b + a] = 0.0 + (c * force[3 * b + a]) * vol * rho_f;
-  }
 }
 
 // The host cell on a uniform axis by arithmetic, i = floor((x - x0)/h), and the fraction t = s -
@@ -1148,36 +1107,62 @@ inline int cell_of_uniform(double x, double x0, double ih, double sn, double zer
   return c;
 }
 
-// cell_block_t on three uniform axes: the cells by arithmetic (cell_of_uniform), the rest as
-// there. Returns false if a point lies within 1e-9 of a cell from a face (or outside the box):
-// the caller then redoes the block by cell_block_t, which gives the same cells, and so the same
-// bits, for every other point. 2.2 against 5.4 ns per particle (a stream on the default grid).
-template <bool scaled>
-inline bool cell_block_uniform(const Mesh& mesh, const double* __restrict pos,
-                               const double* __restrict scale, const double* __restrict force,
-                               std::size_t nb, double rho_f, std::uint32_t* __restrict hb,
-                               double* __restrict cb, double* __restrict db) {
+// Host cells of nb particles for the "cell" deposit (every axis exact1): linear cell index h,
+// coefficient c = -s 1 / (V_c rho_f) and the force on the gas (c F) V_c rho_f [N], as
+// deposit_one's inline case computes them (the caller checks the solid mask: a byte gather would
+// stop the vectoriser). One loop without calls: vectorised. `uniform`: three uniform axes, the
+// cells by arithmetic (cell_of_uniform; 3.2 against 5.4 ns per particle for a stream on the
+// default grid); it returns false if a point lies within 1e-9 of a cell from a face (or outside
+// the box), and the caller then redoes the block with uniform = false (the table and the face
+// test), which gives the same cells, and so the same bits, for every other point. With
+// uniform = false it returns true.
+template <bool scaled, bool uniform>
+inline bool cell_block_t(const Mesh& mesh, const double* __restrict pos,
+                         const double* __restrict scale, const double* __restrict force,
+                         std::size_t nb, double rho_f, std::uint32_t* __restrict hb,
+                         double* __restrict cb, double* __restrict db) {
   const double inv_rho = 1.0 / rho_f;
   const AxisLocator &X = mesh.ax[0], &Y = mesh.ax[1], &Z = mesh.ax[2];
+  const double* __restrict xf = X.xf.data();
+  const double* __restrict yf = Y.xf.data();
+  const double* __restrict zf = Z.xf.data();
   const double* __restrict wx = X.w.data();
   const double* __restrict wy = Y.w.data();
   const double* __restrict wz = Z.w.data();
+  const int* __restrict tx = X.table.data();
+  const int* __restrict ty = Y.table.data();
+  const int* __restrict tz = Z.table.data();
   const std::uint32_t nx = static_cast<std::uint32_t>(mesh.nx), ny = static_cast<std::uint32_t>(mesh.ny);
   const double x0x = X.x0, x0y = Y.x0, x0z = Z.x0;
+  const double ibx = X.inv_bin, iby = Y.inv_bin, ibz = Z.inv_bin;
+  const double smx = X.smax, smy = Y.smax, smz = Z.smax;
+  const int nmx = X.n - 1, nmy = Y.n - 1, nmz = Z.n - 1;
   const double ihx = X.inv_h, ihy = Y.inv_h, ihz = Z.inv_h;
   // clamp bounds through unfolded(): (int)(double)n = n would be threaded like a literal
-  const double snx = unfolded(X.n), sny = unfolded(Y.n), snz = unfolded(Z.n);
-  const double zero = unfolded(0.0);
+  double snx = 0.0, sny = 0.0, snz = 0.0, zero = 0.0;
+  if constexpr (uniform) {
+    snx = unfolded(X.n);
+    sny = unfolded(Y.n);
+    snz = unfolded(Z.n);
+    zero = unfolded(0.0);
+  }
   // the fractions go to arrays and are tested after the loop: a reduction or a comparison
   // result beside the 32-bit cells inside it stopped GCC 12's vectoriser
   alignas(64) double tminb[kBlock], tmaxb[kBlock];
   for (std::size_t b = 0; b < nb; ++b) {
-    double tmin = 1.0, tmax = 0.0;
-    const int i = cell_of_uniform(pos[3 * b], x0x, ihx, snx, zero, tmin, tmax);
-    const int j = cell_of_uniform(pos[3 * b + 1], x0y, ihy, sny, zero, tmin, tmax);
-    const int k = cell_of_uniform(pos[3 * b + 2], x0z, ihz, snz, zero, tmin, tmax);
-    tminb[b] = tmin;
-    tmaxb[b] = tmax;
+    int i, j, k;
+    if constexpr (uniform) {
+      double tmin = 1.0, tmax = 0.0;
+      i = cell_of_uniform(pos[3 * b], x0x, ihx, snx, zero, tmin, tmax);
+      j = cell_of_uniform(pos[3 * b + 1], x0y, ihy, sny, zero, tmin, tmax);
+      k = cell_of_uniform(pos[3 * b + 2], x0z, ihz, snz, zero, tmin, tmax);
+      tminb[b] = tmin;
+      tmaxb[b] = tmax;
+    } else {
+      i = cell_of(pos[3 * b], x0x, ibx, smx, nmx, tx, xf);
+      j = cell_of(pos[3 * b + 1], x0y, iby, smy, nmy, ty, yf);
+      k = cell_of(pos[3 * b + 2], x0z, ibz, smz, nmz, tz, zf);
+    }
     const std::uint32_t h = static_cast<std::uint32_t>(i) +
                             nx * (static_cast<std::uint32_t>(j) + ny * static_cast<std::uint32_t>(k));
     const double vol = wx[i] * wy[j] * wz[k];
@@ -1188,6 +1173,7 @@ inline bool cell_block_uniform(const Mesh& mesh, const double* __restrict pos,
     cb[b] = c;
     for (int a = 0; a < 3; ++a) db[3 * b + a] = 0.0 + (c * force[3 * b + a]) * vol * rho_f;
   }
+  if constexpr (!uniform) return true;
   double lo = 1.0, hi = 0.0;
   for (std::size_t b = 0; b < nb; ++b) {
     lo = lo < tminb[b] ? lo : tminb[b];
@@ -1201,11 +1187,11 @@ inline void cell_block(const Mesh& mesh, bool uniform, const double* pos, const 
                        const double* force, std::size_t nb, double rho_f, std::uint32_t* hb,
                        double* cb, double* db) {
   if (scale) {
-    if (!uniform || !cell_block_uniform<true>(mesh, pos, scale, force, nb, rho_f, hb, cb, db))
-      cell_block_t<true>(mesh, pos, scale, force, nb, rho_f, hb, cb, db);
+    if (!uniform || !cell_block_t<true, true>(mesh, pos, scale, force, nb, rho_f, hb, cb, db))
+      cell_block_t<true, false>(mesh, pos, scale, force, nb, rho_f, hb, cb, db);
   } else {
-    if (!uniform || !cell_block_uniform<false>(mesh, pos, scale, force, nb, rho_f, hb, cb, db))
-      cell_block_t<false>(mesh, pos, scale, force, nb, rho_f, hb, cb, db);
+    if (!uniform || !cell_block_t<false, true>(mesh, pos, scale, force, nb, rho_f, hb, cb, db))
+      cell_block_t<false, false>(mesh, pos, scale, force, nb, rho_f, hb, cb, db);
   }
 }
 

@@ -240,7 +240,7 @@ class CoupledStepper:
 
 
 class _IdIndex:
-    """Index in an id array of each id of a query, by a lookup table over the id range that is
+    """Index in an id array of each id of a query, by a lookup table over the span of the ids,
     kept between calls: O(n) per call, no sort (argsort + searchsorted cost ~24 us per call at
     1300 particles, two calls per coupled step). Ids are unique integers."""
 
