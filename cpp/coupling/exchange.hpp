@@ -62,7 +62,6 @@
 #include <numbers>
 #include <stdexcept>
 #include <string>
-#include <type_traits>
 #include <vector>
 
 #ifdef _OPENMP
@@ -967,24 +966,6 @@ inline std::size_t exchange_uniform_range(
   return bad;
 }
 
-// Particles [q0, q1) (at most one block): the fused loop on a uniform grid without the gradient,
-// else the per-axis block passes. Returns the number of non-finite forces.
-template <DragLaw law, bool grad>
-inline std::size_t exchange_range(const Mesh& mesh, bool uniform, const View3& u, const View3& v,
-                                  const View3& w, std::size_t q0, std::size_t q1, const double* pos,
-                                  const double* vel, const double* diam, double rho_f, double mu,
-                                  const ExchangeOut& out) {
-  if constexpr (!grad) {
-    if (uniform)
-      return out.fluid_u
-                 ? exchange_uniform_range<law, true>(mesh, u, v, w, u.data, v.data, w.data, q0, q1, pos,
-                                                     vel, diam, rho_f, mu, out.force, out.re, out.fluid_u)
-                 : exchange_uniform_range<law, false>(mesh, u, v, w, u.data, v.data, w.data, q0, q1, pos,
-                                                      vel, diam, rho_f, mu, out.force, out.re, nullptr);
-  }
-  return exchange_block<law, grad>(mesh, u, v, w, q0, q1, pos, vel, diam, rho_f, mu, out);
-}
-
 template <DragLaw law, bool grad>
 inline std::size_t exchange_t(const Mesh& mesh, const View3& u, const View3& v, const View3& w,
                               std::size_t n, const double* pos, const double* vel,
@@ -996,7 +977,17 @@ inline std::size_t exchange_t(const Mesh& mesh, const View3& u, const View3& v, 
   for (std::ptrdiff_t ib = 0; ib < nblocks; ++ib) {
     const std::size_t q0 = static_cast<std::size_t>(ib) * kBlock;
     const std::size_t q1 = std::min(n, q0 + kBlock);
-    bad += exchange_range<law, grad>(mesh, uniform, u, v, w, q0, q1, pos, vel, diam, rho_f, mu, out);
+    if constexpr (!grad) {
+      if (uniform) {
+        bad += out.fluid_u
+                   ? exchange_uniform_range<law, true>(mesh, u, v, w, u.data, v.data, w.data, q0, q1, pos,
+                                                       vel, diam, rho_f, mu, out.force, out.re, out.fluid_u)
+                   : exchange_uniform_range<law, false>(mesh, u, v, w, u.data, v.data, w.data, q0, q1, pos,
+                                                        vel, diam, rho_f, mu, out.force, out.re, nullptr);
+        continue;
+      }
+    }
+    bad += exchange_block<law, grad>(mesh, u, v, w, q0, q1, pos, vel, diam, rho_f, mu, out);
   }
   return bad;
 }
@@ -1032,13 +1023,6 @@ struct DepositScratch {
   std::vector<std::uint8_t> cnt;     // number of targets per particle (0: all solid)
   std::vector<double> dep;           // 3 per particle: f V_c rho_f added for it [N]
   std::vector<std::uint32_t> touched;  // cells written since the last clear (with repeats)
-  // the parallel deposit (deposit_parallel, exchange_deposit), per particle of the last call:
-  std::vector<std::uint32_t> host;  // host cell, or kGeneralCell (solid host: the general path)
-  std::vector<double> hcoef;        // -s / (V_c rho_f) [1/kg] of the host cell
-  std::vector<double> blockdep;     // 3 per block of kBlock: sum of f V_c rho_f of its host-cell particles [N]
-  std::vector<std::uint8_t> blockgen;  // per block: 1 if a particle of it takes the general path
-  std::vector<std::vector<std::uint32_t>> touched_by;  // per thread: cells it wrote since the last clear
-  std::vector<std::vector<std::uint32_t>> list_by;     // per thread: the particles of its cells
   void reserve(std::size_t n) {
     if (cnt.size() < n) {
       cells.resize(8 * n);
@@ -1051,21 +1035,13 @@ struct DepositScratch {
 
 // Zero the body force in the cells written by the deposits since the last clear (the rest of the
 // array is zero already): O(particles) instead of O(cells) per exchange.
-inline void zero_cells(double* bf, const std::uint32_t* cells, std::size_t m) {
-  for (std::size_t r = 0; r < m; ++r) {
-    const std::size_t h = cells[r];
-    bf[3 * h] = 0.0;
-    bf[3 * h + 1] = 0.0;
-    bf[3 * h + 2] = 0.0;
-  }
-}
 inline void clear_touched(double* bf, DepositScratch& scr) {
-  zero_cells(bf, scr.touched.data(), scr.touched.size());
-  scr.touched.clear();
-  for (auto& t : scr.touched_by) {
-    zero_cells(bf, t.data(), t.size());
-    t.clear();
+  for (const std::uint32_t h : scr.touched) {
+    bf[3 * static_cast<std::size_t>(h)] = 0.0;
+    bf[3 * static_cast<std::size_t>(h) + 1] = 0.0;
+    bf[3 * static_cast<std::size_t>(h) + 2] = 0.0;
   }
+  scr.touched.clear();
 }
 
 // Targets of particle q and its contribution: writes cells/coef (the factor c = -s w/(V rho_f)
@@ -1320,259 +1296,6 @@ inline DepositStats deposit(const Mesh& mesh, std::size_t n, const double* pos, 
     }
   }
   return st;
-}
-
-// ---------------------------------------------------------------------------------------------
-// TRIAL (benchmarks/coupling/fused_deposit_trial.cpp; measured, not kept: results_exchange.md).
-// The "cell" deposit on a team of threads, alone (deposit_parallel) or in the exchange's own
-// parallel region (exchange_deposit: the drag of each block is deposited at the same positions
-// as soon as it is computed, with the fields still in the caches, and the team is woken once).
-//
-// Phase A, blocks of kBlock over the team (static schedule): [the exchange of the block,] its host
-// cells, coefficients and deposited forces (cell_block, the arithmetic of deposit_one: the same
-// cell and coefficient as the one-thread deposit), the solid check, and per block the sum of the
-// deposited forces in index order. Phase B, after a barrier: the cells are cut into one range of
-// linear index per thread (z-slabs of the C-order grid; cut at quantiles of a sample of the host
-// cells, for balance); each thread adds, in particle-index order, the particles whose host cell
-// it owns. Each cell thus receives its contributions in index order whatever the team, and the
-// block sums are added in block order: the same bits for any thread count. Particles whose host
-// cell is solid (next to the nozzle body; rare) go through deposit_one's general path afterwards,
-// on one thread, in index order.
-
-inline constexpr std::uint32_t kGeneralCell = 0xFFFFFFFFu;
-
-// Phase A of one block [q0, q1): host cell (or kGeneralCell), coefficient, and the block's sum.
-inline void host_cells_block(const Mesh& mesh, bool uniform, std::size_t q0, std::size_t q1,
-                             const double* pos, const double* force, const double* scale,
-                             double rho_f, DepositScratch& scr) {
-  alignas(64) std::uint32_t hb[kBlock];
-  alignas(64) double cb[kBlock], db[3 * kBlock];
-  const std::size_t nb = q1 - q0;
-  cell_block(mesh, uniform, pos + 3 * q0, scale, force + 3 * q0, nb, rho_f, hb, cb, db);
-  const std::uint8_t* solid = mesh.solid.data();
-  std::uint32_t* host = scr.host.data() + q0;
-  double* coef = scr.hcoef.data() + q0;
-  bool gen = false;
-  double d0 = 0.0, d1 = 0.0, d2 = 0.0;  // in index order (the sum of the one-thread deposit, per block)
-  for (std::size_t b = 0; b < nb; ++b) {
-    const bool s = solid[hb[b]] != 0;
-    host[b] = s ? kGeneralCell : hb[b];
-    coef[b] = cb[b];
-    gen |= s;
-    if (!s) [[likely]] {
-      d0 += db[3 * b];
-      d1 += db[3 * b + 1];
-      d2 += db[3 * b + 2];
-    }
-  }
-  const std::size_t ib = q0 / kBlock;
-  scr.blockdep[3 * ib] = d0;
-  scr.blockdep[3 * ib + 1] = d1;
-  scr.blockdep[3 * ib + 2] = d2;
-  scr.blockgen[ib] = gen;
-}
-
-// Phase B on one thread: the particles whose host cell lies in [lo, lo + span), in index order.
-inline void add_own_cells(std::size_t n, const std::uint32_t* __restrict host,
-                          const double* __restrict coef, const double* __restrict force, double* bf,
-                          std::uint32_t lo, std::uint32_t span, std::vector<std::uint32_t>& list,
-                          std::vector<std::uint32_t>& touched) {
-  if (list.size() < n) list.resize(n);
-  std::uint32_t* L = list.data();
-  std::size_t m = 0;
-  // branch-free compaction (a branch here mispredicts on a scattered cloud); kGeneralCell is
-  // never in range (lo + span <= number of cells < 2^32 - 1)
-  for (std::size_t q = 0; q < n; ++q) {
-    L[m] = static_cast<std::uint32_t>(q);
-    m += static_cast<std::uint32_t>(host[q] - lo) < span;
-  }
-  const std::size_t t0 = touched.size();
-  touched.resize(t0 + m);
-  std::uint32_t* tch = touched.data() + t0;
-  constexpr std::size_t ahead = 16;  // prefetch distance [particles]: the misses of a scattered stream overlap
-  for (std::size_t r = 0; r < m; ++r) {
-    if (r + ahead < m) __builtin_prefetch(bf + 3 * static_cast<std::size_t>(host[L[r + ahead]]), 1);
-    const std::size_t q = L[r], h = host[q];
-    const double c = coef[q];
-    bf[3 * h] += c * force[3 * q];
-    bf[3 * h + 1] += c * force[3 * q + 1];
-    bf[3 * h + 2] += c * force[3 * q + 2];
-    tch[r] = static_cast<std::uint32_t>(h);
-  }
-}
-
-// The cut of the cells among nt <= 64 threads: quantiles of a sample of the host cells (the
-// result does not depend on it, only the balance); thread t owns [cut[2t], cut[2t + 1]).
-inline void slab_cuts(const Mesh& mesh, std::size_t n, const std::uint32_t* host, int nt,
-                      std::uint32_t* cut) {
-  const std::uint32_t ncell = static_cast<std::uint32_t>(mesh.solid.size());
-  std::uint32_t sample[256];
-  const std::size_t want = std::min<std::size_t>(256, n);
-  std::size_t m = 0;
-  for (std::size_t s = 0; s < want; ++s) {
-    const std::uint32_t h = host[(2 * s + 1) * n / (2 * want)];
-    if (h != kGeneralCell) sample[m++] = h;
-  }
-  // does the host cell fall with the index (a stream in insertion order: the newest particles,
-  // last, are nearest the nozzle)? Then the slabs go to the threads in reverse, so that each
-  // thread adds mostly the particles it computed in phase A (their data in its own cache)
-  double first = 0.0, second = 0.0;
-  for (std::size_t s = 0; s < m; ++s) (s < m / 2 ? first : second) += sample[s];
-  const bool reverse = m >= 2 && first / static_cast<double>(m / 2) > second / static_cast<double>(m - m / 2);
-  std::sort(sample, sample + m);
-  std::uint32_t c[65];
-  c[0] = 0;
-  c[nt] = ncell;
-  for (int t = 1; t < nt; ++t) c[t] = m ? sample[static_cast<std::size_t>(t) * m / nt] : ncell * t / nt;
-  for (int t = 0; t < nt; ++t) {
-    const int sl = reverse ? nt - 1 - t : t;
-    cut[2 * t] = c[sl];
-    cut[2 * t + 1] = c[sl + 1];
-  }
-}
-
-// Phases A and B (and, first, the zeroing of the previous deposits' cells if clear_first) on the
-// team; block_work(q0, q1) runs before the host cells of each block (the exchange, or nothing)
-// and returns a count that is summed. The general-path particles and the statistics follow on
-// one thread.
-template <class BlockWork>
-inline std::size_t deposit_region(const Mesh& mesh, std::size_t n, const double* pos,
-                                  const double* force, const double* scale, double scale_all,
-                                  double rho_f, double* bf, DepositScratch& scr, bool clear_first,
-                                  DepositStats& st, BlockWork&& block_work) {
-  const std::size_t nblocks = (n + kBlock - 1) / kBlock;
-  if (scr.host.size() < n) {
-    scr.host.resize(n);
-    scr.hcoef.resize(n);
-  }
-  if (scr.blockgen.size() < nblocks) {
-    scr.blockdep.resize(3 * nblocks);
-    scr.blockgen.resize(nblocks);
-  }
-  int team = 1;
-#ifdef _OPENMP
-  if (n >= kParallelMin) team = std::min(omp_get_max_threads(), 64);
-#endif
-  if (static_cast<int>(scr.touched_by.size()) < team) {
-    scr.touched_by.resize(team);
-    scr.list_by.resize(team);
-  }
-  const bool uniform = mesh.ax[0].uniform && mesh.ax[1].uniform && mesh.ax[2].uniform;
-  std::uint32_t cut[128];
-  std::size_t count = 0;
-#pragma omp parallel num_threads(team) if (team > 1) reduction(+ : count)
-  {
-    int t = 0, nt = 1;
-#ifdef _OPENMP
-    t = omp_get_thread_num();
-    nt = omp_get_num_threads();
-#endif
-    if (clear_first) {
-      const std::size_t len = scr.touched.size();
-      const std::size_t a = len * t / nt, b = len * (t + 1) / nt;
-      zero_cells(bf, scr.touched.data() + a, b - a);
-      for (std::size_t j = t; j < scr.touched_by.size(); j += nt) {
-        zero_cells(bf, scr.touched_by[j].data(), scr.touched_by[j].size());
-        scr.touched_by[j].clear();
-      }
-    }
-    alignas(64) double sblock[kBlock];
-    for (std::size_t b = 0; b < kBlock; ++b) sblock[b] = scale_all;
-#pragma omp for schedule(static)
-    for (std::ptrdiff_t ib = 0; ib < static_cast<std::ptrdiff_t>(nblocks); ++ib) {
-      const std::size_t q0 = static_cast<std::size_t>(ib) * kBlock, q1 = std::min(n, q0 + kBlock);
-      count += block_work(q0, q1);
-      host_cells_block(mesh, uniform, q0, q1, pos, force, scale ? scale + q0 : sblock, rho_f, scr);
-    }
-    // (the barrier of the loop: every host cell is known, and every previous cell is zero)
-#pragma omp single
-    slab_cuts(mesh, n, scr.host.data(), nt, cut);
-    add_own_cells(n, scr.host.data(), scr.hcoef.data(), force, bf, cut[2 * t], cut[2 * t + 1] - cut[2 * t],
-                  scr.list_by[t], scr.touched_by[t]);
-  }
-  if (clear_first) scr.touched.clear();
-  double dep[3] = {0.0, 0.0, 0.0};
-  for (std::size_t ib = 0; ib < nblocks; ++ib)
-    for (int a = 0; a < 3; ++a) dep[a] += scr.blockdep[3 * ib + a];
-  for (std::size_t ib = 0; ib < nblocks; ++ib) {
-    if (!scr.blockgen[ib]) [[likely]] continue;
-    const std::size_t q1 = std::min(n, (ib + 1) * kBlock);
-    for (std::size_t q = ib * kBlock; q < q1; ++q) {
-      if (scr.host[q] != kGeneralCell) continue;
-      std::uint32_t cells[8];
-      double coef[8], d[3];
-      const double sc = scale ? scale[q] : scale_all;
-      const int m = deposit_one(mesh, pos + 3 * q, force + 3 * q, sc, rho_f, false, cells, coef, d);
-      for (int r = 0; r < m; ++r) {
-        const std::size_t h = cells[r];
-        for (int a = 0; a < 3; ++a) bf[3 * h + a] += coef[r] * force[3 * q + a];
-        scr.touched.push_back(cells[r]);
-      }
-      for (int a = 0; a < 3; ++a) dep[a] += d[a];
-      if (m == 0) {
-        ++st.solid_count;
-        for (int a = 0; a < 3; ++a) st.solid_impulse[a] += sc * force[3 * q + a];
-      }
-    }
-  }
-  for (int a = 0; a < 3; ++a) st.deposited[a] += dep[a];
-  return count;
-}
-
-// Whether the parallel "cell" deposit applies: every axis with one face per lookup bin (exact1,
-// the cells by cell_block). Otherwise the one-thread deposit() does it.
-inline bool parallel_cell_deposit(const Mesh& mesh) {
-  return mesh.ax[0].exact1 && mesh.ax[1].exact1 && mesh.ax[2].exact1;
-}
-
-// The "cell" deposit of N particles, as deposit(mesh, n, pos, force, scale, rho_f, false, bf, scr),
-// on the team from kParallelMin particles. The same cells and coefficients and the per-cell sums
-// in the same order, so the same body force bit for bit where no host cell is solid (the
-// general-path particles are added after the others); `deposited` summed per block (round-off).
-inline DepositStats deposit_parallel(const Mesh& mesh, std::size_t n, const double* pos,
-                                     const double* force, const double* scale, double rho_f,
-                                     double* bf, DepositScratch& scr) {
-  if (!parallel_cell_deposit(mesh)) return deposit(mesh, n, pos, force, scale, rho_f, false, bf, scr);
-  DepositStats st;
-  deposit_region(mesh, n, pos, force, scale, 1.0, rho_f, bf, scr, false, st,
-                 [](std::size_t, std::size_t) -> std::size_t { return 0; });
-  return st;
-}
-
-// One parallel region for the start of a coupled step: zero the cells of the previous deposits
-// (clear_touched), exchange (as exchange(); out.force must be set) and deposit -F s / (V_c rho_f)
-// of every particle at its position ("cell"; s = scale for all). Returns the number of
-// non-finite forces; the deposit's statistics go to st.
-inline std::size_t exchange_deposit(const Mesh& mesh, const View3& u, const View3& v, const View3& w,
-                                    std::size_t n, const double* pos, const double* vel,
-                                    const double* diam, double rho_f, double mu, DragLaw law,
-                                    ExchangeOut out, double scale, double* bf, DepositScratch& scr,
-                                    DepositStats& st) {
-  if (!parallel_cell_deposit(mesh)) {
-    clear_touched(bf, scr);
-    const std::size_t bad = exchange(mesh, u, v, w, n, pos, vel, diam, rho_f, mu, law, out);
-    std::vector<double> s(n, scale);
-    const DepositStats d = deposit(mesh, n, pos, out.force, s.data(), rho_f, false, bf, scr);
-    st = d;
-    return bad;
-  }
-  const bool uniform = mesh.ax[0].uniform && mesh.ax[1].uniform && mesh.ax[2].uniform;
-  const bool grad = out.grad != nullptr;
-  auto run = [&](auto law_c, auto grad_c) {
-    constexpr DragLaw L = decltype(law_c)::value;
-    constexpr bool G = decltype(grad_c)::value;
-    return deposit_region(mesh, n, pos, out.force, nullptr, scale, rho_f, bf, scr, true, st,
-                          [&](std::size_t q0, std::size_t q1) {
-                            return exchange_range<L, G>(mesh, uniform, u, v, w, q0, q1, pos, vel, diam,
-                                                        rho_f, mu, out);
-                          });
-  };
-  using SN = std::integral_constant<DragLaw, DragLaw::schiller_naumann>;
-  using ST = std::integral_constant<DragLaw, DragLaw::stokes>;
-  using T = std::true_type;
-  using F = std::false_type;
-  if (law == DragLaw::stokes) return grad ? run(ST{}, T{}) : run(ST{}, F{});
-  return grad ? run(SN{}, T{}) : run(SN{}, F{});
 }
 
 }  // namespace powderstream::coupling
