@@ -610,11 +610,22 @@ inline __attribute__((always_inline)) double normal_flux_lo(const double* __rest
   const bool w = FW >= 0.0;
   return FW * upwind_van_leer(w, uW, uP, uWW, uE, 0.5);
 }
+// The transport velocity along a tangential axis t (stride s) at the high-side (N) and low-side
+// (S) interface of face P: the t-component Vt interpolated between the two faces of the
+// component's lattice that bound the interface (weight tc of the face at P).
+inline __attribute__((always_inline)) double transport_hi(const double* __restrict Vt, long P, long sc,
+                                                          long s, double tc) {
+  return (1.0 - tc) * Vt[P - sc + s] + tc * Vt[P + s];
+}
+inline __attribute__((always_inline)) double transport_lo(const double* __restrict Vt, long P, long sc,
+                                                          double tc) {
+  return (1.0 - tc) * Vt[P - sc] + tc * Vt[P];
+}
 inline __attribute__((always_inline)) double tangential_flux_hi(
     const double* __restrict U, const double* __restrict Vt, long P, long sc, long s, long oNN,
     double tc, double tN) {
   const double uP = U[P], uN = U[P + s], uS = U[P - s];
-  const double vN = (1.0 - tc) * Vt[P - sc + s] + tc * Vt[P + s];
+  const double vN = transport_hi(Vt, P, sc, s, tc);
   const bool pN = vN >= 0.0;
   const double uNN = pN ? uN : U[P + oNN];
   return vN * upwind_van_leer(pN, uP, uN, uS, uNN, tN);
@@ -623,7 +634,7 @@ inline __attribute__((always_inline)) double tangential_flux_lo(
     const double* __restrict U, const double* __restrict Vt, long P, long sc, long s, long oSS,
     double tc, double tS) {
   const double uP = U[P], uN = U[P + s], uS = U[P - s];
-  const double vS = (1.0 - tc) * Vt[P - sc] + tc * Vt[P];
+  const double vS = transport_lo(Vt, P, sc, tc);
   const bool pS = vS >= 0.0;
   const double uSS = pS ? U[P + oSS] : uS;
   return vS * upwind_van_leer(pS, uS, uP, uSS, uN, tS);
@@ -644,8 +655,8 @@ inline __attribute__((always_inline)) void hop_tangential(
   const double uS = lo ? 2.0 * uS0 - uP : uS0;
   const double oN = hi ? 2.0 * uN0 : uN0;
   const double oS = lo ? 2.0 * uS0 : uS0;
-  const double vN = (1.0 - tc) * Vt[P - sc + s] + tc * Vt[P + s];
-  const double vS = (1.0 - tc) * Vt[P - sc] + tc * Vt[P];
+  const double vN = transport_hi(Vt, P, sc, s, tc);
+  const double vS = transport_lo(Vt, P, sc, tc);
   double uNf = (1.0 - tN) * uP + tN * uN;
   double uSf = (1.0 - tS) * uS + tS * uP;
   if (LIM) {
