@@ -263,4 +263,3 @@ class _IdIndex:
         out = table[query - lo]
         table[ids - lo] = -1  # back to all -1 for the next call
         return out
-
