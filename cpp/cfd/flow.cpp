@@ -1076,16 +1076,15 @@ POWDERSTREAM_FLAG_SELECT_SIMD double Flow::assemble_rhs(double dt) {
   const std::uint8_t* so = solid.data();
   const long sy = g.sy, sz = g.sz;
   // Besides b = -V div U~: 1e-3 of the norm of the cell sums of |face flux| (a floor of the
-  // pressure residual's normalisation, see Poisson::solve); summed per thread in fixed order.
+  // pressure residual's normalisation, see Poisson::solve); one partial sum per row, added in row
+  // order (sum_in_order): the same bits on any thread count.
   const long rows = static_cast<long>(g.ny) * g.nz;
-  const int nt = omp_get_max_threads();
-  std::vector<double> part(nt, 0.0);
-#pragma omp parallel num_threads(nt) if (parallel())
+  std::vector<double> part(rows, 0.0);
+#pragma omp parallel if (parallel())
   {
-    const int t = omp_get_thread_num(), tn = omp_get_num_threads();
-    double acc = 0.0;
     std::vector<double> frow(g.nx);
-    for (long r = rows * t / tn; r < rows * (t + 1) / tn; ++r) {
+#pragma omp for schedule(static)
+    for (long r = 0; r < rows; ++r) {
       const int j = static_cast<int>(r % g.ny), k = static_cast<int>(r / g.ny);
       const long P0 = g.index(0, j, k);
       const double ax = hy[j] * hz[k], hzk = hz[k], hyj = hy[j];
@@ -1114,12 +1113,10 @@ POWDERSTREAM_FLAG_SELECT_SIMD double Flow::assemble_rhs(double dt) {
       }
       LaneSum row;  // fixed-order sum (lanes.hpp): the same bits at any vector width
       lane_loop(nx, [&](int i, int l) { row.s[l] += fr[i]; });
-      acc += row.total();
+      part[r] = row.total();
     }
-    part[t] = acc;
   }
-  double fs = 0.0;
-  for (double v : part) fs += v;
+  const double fs = sum_in_order(part.data(), rows);
   // Dirichlet contributions of the free-boundary faces: c_b * (dt p_b).
   for (int a = 0; a < 3; ++a) {
     const int b1 = (a + 1) % 3, b2 = (a + 2) % 3;

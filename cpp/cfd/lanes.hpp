@@ -61,4 +61,13 @@ inline __attribute__((always_inline)) void lane_loop(int n, Body&& body) {
   for (int l = 0; i0 + l < n; ++l) body(i0 + l, l);
 }
 
+// The sum of v[0..n) in the fixed order of lane_loop. The solvers' reductions store one partial
+// sum per grid row and add the rows with this: the same bits on any thread count, since the
+// rows, not the threads, decide the order.
+inline double sum_in_order(const double* __restrict v, long n) {
+  LaneSum s;
+  lane_loop(static_cast<int>(n), [&](int i, int l) { s.s[l] += v[i]; });
+  return s.total();
+}
+
 }  // namespace powderstream::cfd

@@ -17,29 +17,26 @@ namespace powderstream::cfd {
 
 namespace {
 
-// Rows (j,k) of a level split into equal static blocks, one per thread: the same thread
-// count gives the same partition, hence bitwise reproducible sums.
 inline bool big(const Level& L) {
   return static_cast<long>(L.nx) * L.ny * L.nz > kOmpMinCells;
+}
+
+// One partial sum per row (j,k) of a level, the rows split among the threads; the row sums are
+// then added in row order (sum_in_order, lanes.hpp), so the result does not depend on the
+// thread count. The slots are reused between calls (a solve makes several reductions).
+inline std::vector<double>& row_slots(std::size_t n) {
+  thread_local std::vector<double> slots;
+  if (slots.size() < n) slots.resize(n);
+  return slots;
 }
 
 template <class F>
 double reduce_rows(const Level& L, F&& row_sum) {
   const long rows = static_cast<long>(L.ny) * L.nz;
-  const int nt = omp_get_max_threads();
-  std::vector<double> part(nt, 0.0);
-#pragma omp parallel num_threads(nt) if (big(L))
-  {
-    const int t = omp_get_thread_num();
-    const int tn = omp_get_num_threads();
-    const long r0 = rows * t / tn, r1 = rows * (t + 1) / tn;
-    double s = 0.0;
-    for (long r = r0; r < r1; ++r) s += row_sum(static_cast<int>(r % L.ny), static_cast<int>(r / L.ny));
-    part[t] = s;
-  }
-  double s = 0.0;
-  for (double v : part) s += v;
-  return s;
+  double* part = row_slots(rows).data();
+#pragma omp parallel for schedule(static) if (big(L))
+  for (long r = 0; r < rows; ++r) part[r] = row_sum(static_cast<int>(r % L.ny), static_cast<int>(r / L.ny));
+  return sum_in_order(part, rows);
 }
 
 }  // namespace
@@ -760,24 +757,20 @@ void Poisson::vcycle(int l) {
 }
 
 namespace {
-// Deterministic multi-sum over the rows of a level: row_sums(j, k, acc) adds into acc[0..N).
+// N sums over the rows of a level at once: row_sums(j, k, acc) adds the row's terms into
+// acc[0..N) (zero on entry); each quantity's row sums are added in row order as in reduce_rows.
 template <int N, class F>
 std::array<double, N> reduce_rows_n(const Level& L, F&& row_sums) {
   const long rows = static_cast<long>(L.ny) * L.nz;
-  const int nt = omp_get_max_threads();
-  std::vector<std::array<double, N>> part(nt);
-#pragma omp parallel num_threads(nt) if (big(L))
-  {
-    const int t = omp_get_thread_num();
-    const int tn = omp_get_num_threads();
-    const long r0 = rows * t / tn, r1 = rows * (t + 1) / tn;
-    std::array<double, N> s{};
-    for (long q = r0; q < r1; ++q) row_sums(static_cast<int>(q % L.ny), static_cast<int>(q / L.ny), s);
-    part[t] = s;
+  double* part = row_slots(static_cast<std::size_t>(N) * rows).data();
+#pragma omp parallel for schedule(static) if (big(L))
+  for (long q = 0; q < rows; ++q) {
+    std::array<double, N> a{};
+    row_sums(static_cast<int>(q % L.ny), static_cast<int>(q / L.ny), a);
+    for (int m = 0; m < N; ++m) part[m * rows + q] = a[m];
   }
   std::array<double, N> s{};
-  for (int t = 0; t < nt; ++t)
-    for (int m = 0; m < N; ++m) s[m] += part[t][m];
+  for (int m = 0; m < N; ++m) s[m] = sum_in_order(part + m * rows, rows);
   return s;
 }
 }  // namespace
@@ -930,7 +923,8 @@ SolveStats Poisson::solve(std::vector<double>& x, std::vector<double>& b, double
   };
   // One pass (a wavefront over the z-planes, as in the V-cycle): on plane t the pending update
   // x += alpha_old d and the new direction d = z_p + beta d; on plane t - 1 q = A d and d.q
-  // (summed per thread over its rows in plane order: reproducible for a thread count).
+  // (one partial sum per row, added in row order as in reduce_rows: the same bits on any
+  // thread count).
   // On several threads, one wavefront per slab of planes; with a periodic axis (ghost copies of
   // d between the two), or too few planes, the two stages one after the other.
   auto direction_and_apply = [&](double alpha_old, double beta, double mean) -> double {
@@ -956,8 +950,8 @@ SolveStats Poisson::solve(std::vector<double>& x, std::vector<double>& b, double
         }
       }
     };
-    auto stage_a = [&](int k, int j0, int j1) -> double {
-      double s = 0.0;
+    double* row_dq = row_slots(static_cast<std::size_t>(L.ny) * L.nz).data();
+    auto stage_a = [&](int k, int j0, int j1) {
       for (int j = j0; j < j1; ++j) {
         const long P0 = L.index(0, j, k);
         const double* __restrict d = pd + P0;
@@ -975,21 +969,17 @@ SolveStats Poisson::solve(std::vector<double>& x, std::vector<double>& b, double
           q[i] = v;
           sr.s[l] += d[i] * v;
         });
-        s += sr.total();
+        row_dq[static_cast<long>(k) * L.ny + j] = sr.total();
       }
-      return s;
     };
     const int nt = omp_get_max_threads();
-    std::vector<double> part(nt, 0.0);
     if (slabs(L)) {
-      // one wavefront per slab of planes (see wavefront_slabs), with dedicated cores too (the
-      // same partition of the sum either way); d.q summed per thread over its planes in its
-      // sweep order, then over the threads in order: reproducible per thread count
+      // one wavefront per slab of planes (see wavefront_slabs), with dedicated cores too
       wavefront_slabs(L, 2, [&](int s, int k, int j0, int j1) {
         if (s == 0)
           stage_d(k, j0, j1);
         else
-          part[omp_get_thread_num()] += stage_a(k, j0, j1);
+          stage_a(k, j0, j1);
       });
     } else if (!fuse_planes(L)) {
 #pragma omp parallel num_threads(nt) if (big(L))
@@ -1003,27 +993,21 @@ SolveStats Poisson::solve(std::vector<double>& x, std::vector<double>& b, double
       {
         const int t = omp_get_thread_num(), tn = omp_get_num_threads();
         const int j0 = L.ny * t / tn, j1 = L.ny * (t + 1) / tn;
-        double s = 0.0;
-        for (int k = 0; k < L.nz; ++k) s += stage_a(k, j0, j1);
-        part[t] = s;
+        for (int k = 0; k < L.nz; ++k) stage_a(k, j0, j1);
       }
     } else {
 #pragma omp parallel num_threads(nt) if (big(L))
       {
         const int t = omp_get_thread_num(), tn = omp_get_num_threads();
         const int j0 = L.ny * t / tn, j1 = L.ny * (t + 1) / tn;
-        double s = 0.0;
         for (int st = 0; st <= L.nz; ++st) {
           if (st < L.nz) stage_d(st, j0, j1);
-          if (st >= 1) s += stage_a(st - 1, j0, j1);
+          if (st >= 1) stage_a(st - 1, j0, j1);
 #pragma omp barrier
         }
-        part[t] = s;
       }
     }
-    double s = 0.0;
-    for (double v : part) s += v;
-    return s;
+    return sum_in_order(row_dq, static_cast<long>(L.ny) * L.nz);
   };
   double rz = 0.0, qz = 0.0, mean = 0.0, dq = 0.0, alpha = 0.0;
   precondition(rz, qz, mean);

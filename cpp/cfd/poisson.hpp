@@ -19,8 +19,8 @@
 // Poisson::omega_), colours in the order
 // R,B before and B,R after the coarse correction, so the V-cycle is a symmetric positive
 // definite operator and may precondition CG. Red-black order makes every sweep independent of
-// the thread count, so the whole solve is bitwise reproducible; reductions are summed per
-// thread in a fixed order.
+// the thread count, and every reduction is summed per grid row, then over the rows in order, so
+// the whole solve gives the same bits on any thread count.
 //
 // Precision and data movement (performance, benchmarks/cfd/results/icofoam.md): the outer CG
 // (its vectors, the operator A and every reduction) is double. The V-cycle is only the
@@ -37,8 +37,8 @@
 // as separate sweeps, one trip through memory; so are the CG direction update and q = A d. On
 // several threads each thread runs these wavefronts over its own slab of z-planes, waiting for
 // its neighbours only at the slab boundaries, once per stage (a barrier per plane would cost a
-// time slice whenever a thread of the shared machine is descheduled). The V-cycle gives the
-// same bits on any thread count; the CG reductions are summed per thread, in a fixed order.
+// time slice whenever a thread of the shared machine is descheduled). The V-cycle and the CG
+// reductions give the same bits on any thread count.
 #pragma once
 
 #include <cstdint>

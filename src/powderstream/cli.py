@@ -171,7 +171,7 @@ def run(
     case: Optional[Path] = typer.Argument(None, help="case file (TOML); omitted: the built-in default case"),
     output: Optional[Path] = typer.Option(None, "-o", "--output", help="results folder [default: <case>_out, default_out]"),
     end_time: Optional[str] = typer.Option(None, "--end-time", help="override run.end_time, e.g. '20 ms' (plain number: s)"),
-    threads: Optional[int] = typer.Option(None, "--threads", help="override run.threads (0 = all cores)"),
+    threads: Optional[int] = typer.Option(None, "--threads", help="override run.threads (0 = the cores other processes leave free)"),
     resume: Optional[Path] = typer.Option(None, "--resume", help="resume the run in this results folder from its checkpoint"),
     force: bool = typer.Option(False, "--force", help="overwrite an existing results folder"),
     steady_state: Optional[Path] = typer.Option(
@@ -216,7 +216,7 @@ def run(
         if not t_end > 0 or t_end != t_end:
             raise CaseError("--end-time", end_time, "must be > 0 s")
     if threads is not None and threads < 0:
-        raise CaseError("--threads", threads, "must be >= 0 (0 = all cores)")
+        raise CaseError("--threads", threads, "must be >= 0 (0 = the free cores)")
     if resume is not None and output is not None and resume.resolve() != output.resolve():
         raise CaseError("--resume", str(resume), f"differs from -o {output}; give one folder")
     out = resume or output or Path(f"{case.stem if case is not None else 'default'}_out")

@@ -223,35 +223,36 @@ def test_body_force_off_until_taken_and_same_flow():
     assert np.abs(pushed.u - off.u).max() > 0.02
 
 
-def test_same_thread_count_bitwise_and_threads_close():
-    """Determinism (DESIGN 2): two runs with the same thread count are bit-identical; 1 vs 2
-    threads agree to 1e-9 of the lid speed (they differ only by the summation order of the
-    CG dot products, whose effect is bounded by the pressure tolerance 1e-10 used here)."""
+def test_same_bits_on_any_thread_count():
+    """Determinism (DESIGN 2): 1, 2 and 3 threads give the same bits (every sweep is independent
+    of the thread count and every reduction, the CG dot products included, is summed per row and
+    then over the rows in order), and so do two runs on the same count."""
     out = []
-    for threads in (2, 2, 1):
+    for threads in (2, 2, 1, 3):
         _common.set_threads(threads)
         s = _cavity(12, pressure_tolerance=1e-10)
         for _ in range(10):
             s.step()
         out.append(np.array(s.u))
     _common.set_threads(1)
-    assert np.array_equal(out[0], out[1])
-    assert np.abs(out[0] - out[2]).max() < 1e-9
+    for o in out[1:]:
+        assert np.array_equal(out[0], o)
 
 
-def test_threaded_paths_bitwise_and_close_above_the_omp_threshold():
-    """The same determinism on a grid above the OpenMP threshold (kOmpMinCells = 32768, so the
-    threaded code runs: the plane wavefronts of the multigrid smoother and of the CG direction
-    pass with one barrier per plane, the vectorised momentum rows split among threads): a box of
-    40 x 32 x 32 cells with a solid block, free sides in x and limited convection. Two runs on
-    2 threads are bit-identical; 1 vs 2 threads agree to 1e-8 of the peak speed (the double
-    reductions of CG are summed in another order; pressure tolerance 1e-10)."""
+def test_threaded_paths_same_bits_on_any_thread_count():
+    """The same on a grid above the OpenMP threshold (kOmpMinCells = 32768, so the threaded code
+    runs: the multigrid smoother and the CG direction pass as one wavefront per slab of planes,
+    the momentum rows split among the threads, the threaded reductions): a box of 40 x 32 x 32
+    cells with a solid block, free sides in x and limited convection. 1, 2 and 3 threads (3: an
+    odd split of the planes and rows) and two runs on 2 threads give the same bits, also with
+    run.dedicated_cores (a barrier per plane)."""
     g = Grid.uniform((0, 0, 0), (1.25, 1, 1), (40, 32, 32))
     solid = np.zeros(g.shape, bool)
     solid[10:20, 12:20, 14:22] = True
     out = []
-    for threads in (2, 2, 1):
+    for threads, dedicated in ((2, False), (2, False), (1, False), (3, False), (2, True)):
         _common.set_threads(threads)
+        _cfd.set_dedicated_cores(dedicated)
         s = FlowSolver(g, 0.01, wall_velocity={"y+": (1.0, 0.0, 0.0)}, solid=solid,
                        boundaries={"x-": "free", "x+": "free"}, max_timestep=0.05,
                        pressure_tolerance=1e-10)
@@ -259,11 +260,10 @@ def test_threaded_paths_bitwise_and_close_above_the_omp_threshold():
             s.step()
         out.append((np.array(s.u), np.array(s.v), np.array(s.w), np.array(s.p)))
     _common.set_threads(1)
-    for a, b in zip(out[0], out[1]):
-        assert np.array_equal(a, b)
-    peak = max(np.abs(a).max() for a in out[0][:3])
-    for a, b in zip(out[0][:3], out[2][:3]):
-        assert np.abs(a - b).max() < 1e-8 * peak
+    _cfd.set_dedicated_cores(False)
+    for o in out[1:]:
+        for a, b in zip(out[0], o):
+            assert np.array_equal(a, b)
 
 
 def test_profile_accounts_for_the_step():

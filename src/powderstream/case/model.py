@@ -127,7 +127,7 @@ class RunSpec(Section):
     """How the run is executed (not the physics)."""
 
     end_time: Q("s", display="ms", gt=0, le=3600, help="simulated time of the run") = "10 ms"
-    threads: Int(ge=0, le=4096, help="OpenMP threads; 0 = all cores") = 0
+    threads: Int(ge=0, le=4096, help="OpenMP threads; 0 = the cores other processes leave free, measured during the run (the results are the same bits on any count)") = 0
     dedicated_cores: bool = Field(
         False,
         description="the run has its cores to itself: the gas solver's multigrid passes are fused across "

@@ -121,6 +121,7 @@ def _compute(sim: Any, cache: Path, fp: str, resume: tuple[dict, Any] | None = N
 
     def report(n, step_info):
         gas_t[0] += step_info.dt
+        sim.thread_policy.update()
         b = bar[0]
         if b is not None and n % 5 == 0:
             b.n = round(min(gas_t[0] - origin[0], b.total * 1e-3) * 1e3, 4)

@@ -226,7 +226,8 @@ class RunRecord:
 
 
 def _threads_used(threads: int) -> int:
-    """The OpenMP threads a run gets (0 = all cores)."""
+    """The OpenMP threads a run starts with (0: the most it may use; fewer while other processes
+    keep cores busy, see summary.json's run.thread_wall_time)."""
     if threads > 0:
         return threads
     try:

@@ -55,7 +55,7 @@ def run_case(case: Any, output_dir: str | Path, *, end_time: float | None = None
         raise CaseError("run.end_time", t_end, "accepted range: 0 < value [s]")
     nthreads = case.run.threads if threads is None else int(threads)
     if nthreads < 0:
-        raise CaseError("run.threads", nthreads, "accepted range: 0 <= value (0 = all cores)")
+        raise CaseError("run.threads", nthreads, "accepted range: 0 <= value (0 = the free cores)")
     if steady_state is not None and case.coupling.mode == "ballistic":
         raise CaseError("steady_state", str(steady_state), "has no use in coupling.mode = 'ballistic' (no gas)")
     output_dir = Path(output_dir)

@@ -14,8 +14,8 @@ progress and timing; the engines (:mod:`.engines`) hold the algorithm, the write
 
 The chunk only sets how often the injector is asked for insertions and the DEM's event buffers are
 read (memory stays bounded); the physics does not depend on it. Time is kept on the DEM's integer
-step counter, so a resumed run cuts the same chunks and gives the same result bit for bit (same
-thread count).
+step counter, so a resumed run cuts the same chunks and gives the same result bit for bit (on any
+thread count: the thread policy, thread_policy.py, may change the count between chunks).
 """
 
 from __future__ import annotations
@@ -34,6 +34,7 @@ from ..outputs.summary import quantity
 from .engines import Step
 from ..writers import WriterError
 from .signals import DeferredStop, TermAsInterrupt
+from .thread_policy import ThreadPolicy
 
 __all__ = ["CHUNK", "Simulation", "case_fingerprint"]
 
@@ -66,12 +67,14 @@ def _simd_path() -> str | None:
 class Simulation:
     """A run of ``case`` on ``scene`` with ``engines`` and ``writers`` into ``output_dir``.
 
-    ``threads``: OpenMP threads (0 = all cores; recorded in checkpoints: a result is reproducible
-    bit for bit for the same thread count). ``progress``: a progress bar on stderr.
+    ``threads``: OpenMP threads (0 = the cores that other processes leave free, measured during
+    the run: thread_policy.py; the results are the same bits on any thread count).
+    ``thread_policy``: the policy already set up for ``threads`` (from_case), else one is made.
+    ``progress``: a progress bar on stderr.
     """
 
     def __init__(self, case: Any, scene: Any, engines: list, writers: list, *, output_dir: str | Path,
-                 threads: int = 0, progress: bool = True):
+                 threads: int = 0, thread_policy: ThreadPolicy | None = None, progress: bool = True):
         self.case = case
         self.mode = case.coupling.mode
         self.scene = scene
@@ -79,6 +82,7 @@ class Simulation:
         self.writers = list(writers)
         self.output_dir = Path(output_dir)
         self.threads = int(threads)
+        self.thread_policy = thread_policy if thread_policy is not None else ThreadPolicy(self.threads)
         self.show_progress = progress
         self._engines = {e.name: e for e in self.engines}
         self._writers = {w.name: w for w in self.writers}
@@ -102,22 +106,22 @@ class Simulation:
     def from_case(cls, case: Any, output_dir: str | Path, *, threads: int | None = None,
                   steady_state: Any = None, progress: bool = True) -> Simulation:
         """The scene, engines and writers of ``case`` (``threads`` None: ``case.run.threads``)."""
-        from .._core import _cfd, _common
+        from .._core import _cfd
         from ..writers import build_writers
         from .engines import build_engines
         from .scene import Scene
 
         threads = case.run.threads if threads is None else int(threads)
         if threads < 0:
-            raise CaseError("run.threads", threads, "accepted range: 0 <= value (0 = all cores)")
-        if threads > 0:
-            _common.set_threads(threads)
+            raise CaseError("run.threads", threads, "accepted range: 0 <= value (0 = the free cores)")
+        policy = ThreadPolicy(threads)  # before the scene: its set-up runs on the threads too
         _cfd.set_dedicated_cores(bool(case.run.dedicated_cores))  # process-wide, like the threads
         from ..nozzle.stl import CACHE_FOLDER
 
         scene = Scene.from_case(case, cache_dir=Path(output_dir) / CACHE_FOLDER if case.nozzle.kind == "stl" else None)
         return cls(case, scene, build_engines(case, steady_state=steady_state),
-                   build_writers(case), output_dir=output_dir, threads=threads, progress=progress)
+                   build_writers(case), output_dir=output_dir, threads=threads, thread_policy=policy,
+                   progress=progress)
 
     # ------------------------------------------------------------------------------ access
     @property
@@ -198,6 +202,7 @@ class Simulation:
         chunk = (core.step * h, k1 * h)
         first = True
         clock, cpu = _time.perf_counter, _time.process_time
+        self.thread_policy.update()
         while core.step < k1:
             n = k1 - core.step
             for e in self._proposers:
@@ -297,9 +302,6 @@ class Simulation:
                 or meta.get("case_fingerprint") != case_fingerprint(self.case)):
             raise CaseError("resume", str(self.output_dir), "the checkpoint belongs to a different case "
                             "(only run.end_time and run.threads may change on resume)")
-        if meta["threads"] != self.threads:
-            log.warning("resuming with %d threads, the checkpoint was written with %d: results are "
-                        "reproducible bit for bit only for the same thread count", self.threads, meta["threads"])
         if meta.get("stage") == "gas_start":
             self.gas_resume = (meta["gas_start"], parts["gas_start"])
             self.setup_time = dict(meta["setup"])
@@ -347,7 +349,7 @@ class Simulation:
                "engine_cpu_time": {k: quantity(v, "s") for k, v in self.cpu.items()},
                "setup_time": {k: quantity(v, "s") for k, v in self.setup_time.items()},
                "wall_s_per_simulated_ms": (self.run_wall / sim_ms) if sim_ms > 0 else None,
-               "simd_path": _simd_path()}
+               "simd_path": _simd_path(), **self.thread_policy.record()}
         files = {"files": {k: f for k, f in (("log", "run.log"), ("case", "case.toml"), ("provenance", "run.json"))
                            if k == "log" or (self.output_dir / f).is_file()}}  # the last two: run_case's
         head = {"mode": self.mode, "status": status, "message": message,
@@ -376,6 +378,12 @@ class Simulation:
             return self._execute(t_end, started=stage == "loop")
 
     def _execute(self, t_end: float, *, started: bool) -> dict:
+        try:
+            return self._execute_loop(t_end, started=started)
+        finally:
+            self.thread_policy.close()
+
+    def _execute_loop(self, t_end: float, *, started: bool) -> dict:
         try:
             if not started:
                 self.start()

@@ -386,6 +386,9 @@ def collect(output_dir: str | Path, case_dir: str | Path, case=None, *, meta: di
                     "injection", "exchange", "dem", "reaction", "gas", "writers", "checkpoints")},
                 "wall_s_per_simulated_ms": (wall / sim_ms) if sim_ms > 0 else None,
                 "simd_path": None,  # YADE and OpenFOAM run; the package's compiled core does not
+                # YADE's OpenMP threads, fixed for the run (OpenFOAM's ranks: yade_openfoam block)
+                "threads_policy": "fixed",
+                "thread_wall_time": {"threads": [yof["dem_threads"] or 1], "wall_time": quantity([wall], "s")},
                 "checkpoints_written": 0},
         "files": {"crossings": "crossings.h5", "collisions": "collisions.npz",
                   "removals": "removals.npz", "log": "yade-openfoam/log.run",
