@@ -70,6 +70,13 @@ void CellGrid::build(const double* x, const double* y, const double* z, std::siz
   cstart_.push_back(int32_t(n));
 }
 
+void CellGrid::renumbered() {
+  for (std::size_t k = 0; k < order_.size(); ++k) {
+    order_[k] = int32_t(k);
+    kv_[k].second = int32_t(k);
+  }
+}
+
 void CellGrid::build_hash() const {
   std::size_t cap = 16;
   shift_ = 60;

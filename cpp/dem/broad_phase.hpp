@@ -32,6 +32,11 @@ class CellGrid {
   template <class F>
   void visit(Vec3 lo, Vec3 hi, F&& f) const;
   double cell() const { return cell_; }
+  // The particles in cell order: order()[k] is the index of the k-th. After the caller has
+  // renumbered its particles in this order, renumbered() makes the grid refer to the new
+  // indices (which are then in cell order themselves).
+  const std::vector<int32_t>& order() const { return order_; }
+  void renumbered();
 
  private:
   int64_t lookup(uint64_t key) const;

@@ -17,12 +17,16 @@ void System::compute_forces(int64_t step_index) {
   // Contact forces at the positions after the drift of step `step_index`, i.e. at
   // t = (step_index + 1) h. Each listed contact updates its spring and gives what it adds to
   // each of its bodies (a Half per side). On one thread they are added at once, in list order
-  // (pairs, then walls). On several threads, two stages (see Half in system.hpp): (1) every
-  // contact writes its records, the lists split statically; (2) every member sums its records
-  // in the order of the one-thread pass. The sum order is fixed by the lists alone, so every
-  // thread count gives the same bits - with the project's -ffp-contract=off; a contracting
-  // build may fuse the one-thread pass's product and sum (a multiply-add) and differ by
-  // round-off. New-contact events and the counters are appended afterwards in list order.
+  // (pairs, then walls). On several threads the pairs are split into blocks of whole runs of
+  // one first particle, which own the particles of those runs (split_pass; in the global
+  // mode's cell order a block is a slab of space): (1) each block adds its contacts at once to
+  // its own particles, in list order, and writes a record (a Half, see system.hpp) for a
+  // particle that also gets contacts from another block (shared: those near the slab's
+  // faces); (2) each shared particle sums its records in the order of the one-thread pass. The
+  // sum order is fixed by the lists alone, so every thread count gives the same bits - with
+  // the project's -ffp-contract=off; a contracting build may fuse the one-thread pass's
+  // product and sum (a multiply-add) and differ by round-off. New-contact events and the
+  // counters are appended afterwards in list order.
   const double h = h_;
   const double t = double(step_index + 1) * h_;
   const std::size_t nm = mats_.size();
@@ -139,41 +143,65 @@ void System::compute_forces(int64_t step_index) {
     }
   } else {
     if (!inc_valid_) build_incidence();
+    if (split_threads_ != nt) split_pass(nt);
     if (half_.size() < 2 * np + nw) half_.resize(2 * np + nw);
     if (live_.size() < 2 * np + nw) live_.resize(2 * np + nw);
     Half* __restrict hp = half_.data();
     uint8_t* __restrict live = live_.data();  // record written (contact open); apart: skipped
-#pragma omp parallel num_threads(nt) reduction(min : bad_pp, bad_pw)
-    {
-      const int th = omp_get_thread_num(), T = omp_get_num_threads();
-      ThreadEvents& ev = tev_[th];
-      ev.pp.clear();
-      ev.pw.clear();
-      const std::size_t k0 = np * th / T, k1 = np * (th + 1) / T;
-      for (std::size_t k = k0; k < k1; ++k) {
-        const int st = pair(k, ev, hp[2 * k], hp[2 * k + 1]);
-        if (st == kBad) {
-          bad_pp = int64_t(k);  // the first of this block; the lowest over the blocks counts
-          break;
-        }
-        live[2 * k] = live[2 * k + 1] = st == kOpen;
+    const uint8_t* __restrict shared = is_shared_.data();
+    // (1) block t of the split (split_pass): its members' sums start from zero, then its pairs
+    // and its wall entries in list order add at once to the particles of the block, as the
+    // one-thread pass does; a contact with a shared particle writes its record instead.
+    auto stage1 = [&](int t, ThreadEvents& ev, int64_t& bpp, int64_t& bpw) {
+      for (int32_t m = mcut_[t]; m < mcut_[t + 1]; ++m) {
+        const int32_t i = members_[m];
+        p_.ax[i] = p_.ay[i] = p_.az[i] = 0.0;
+        p_.bx[i] = p_.by[i] = p_.bz[i] = 0.0;
       }
-      const std::size_t w0 = nw * th / T, w1 = nw * (th + 1) / T;
-      for (std::size_t k = w0; k < w1; ++k) {
-        const int st = wall(k, ev, hp[2 * np + k]);
+      Half hi, hj;
+      for (std::size_t k = kcut_[t]; k < kcut_[t + 1]; ++k) {
+        const int st = pair(k, ev, hi, hj);
         if (st == kBad) {
-          bad_pw = int64_t(k);
-          break;
+          bpp = std::min(bpp, int64_t(k));  // the first of this block; the lowest over the blocks counts
+          return;
         }
-        live[2 * np + k] = st == kOpen;
+        const int32_t i = pairs_[k].i, j = pairs_[k].j;
+        if (shared[i]) {
+          live[2 * k] = st == kOpen;
+          if (st == kOpen) hp[2 * k] = hi;
+        } else if (st == kOpen) {
+          add(i, hi);
+        }
+        if (shared[j]) {
+          live[2 * k + 1] = st == kOpen;
+          if (st == kOpen) hp[2 * k + 1] = hj;
+        } else if (st == kOpen) {
+          add(j, hj);
+        }
       }
-#pragma omp barrier
-      // (2) each member's sum in the one-thread order (pairs, then walls, each in list order)
-      const std::size_t nmem = members_.size();
-      const std::size_t m0 = nmem * th / T, m1 = nmem * (th + 1) / T;
-      const int32_t* __restrict off = inc_off_.data();
-      const int32_t* __restrict inc = inc_.data();
-      for (std::size_t m = m0; m < m1; ++m) {
+      for (int32_t q = woff_[t]; q < woff_[t + 1]; ++q) {
+        const std::size_t k = std::size_t(wsplit_[q]);
+        const int st = wall(k, ev, hi);
+        if (st == kBad) {
+          bpw = std::min(bpw, int64_t(k));
+          return;
+        }
+        const int32_t i = wpairs_[k].i;
+        if (shared[i]) {
+          live[2 * np + k] = st == kOpen;
+          if (st == kOpen) hp[2 * np + k] = hi;
+        } else if (st == kOpen) {
+          add(i, hi);
+        }
+      }
+    };
+    // (2) each shared member's sum of its records in the one-thread order (pairs, then walls,
+    // each in list order)
+    const int32_t* __restrict off = inc_off_.data();
+    const int32_t* __restrict inc = inc_.data();
+    auto stage2 = [&](std::size_t s0, std::size_t s1) {
+      for (std::size_t s = s0; s < s1; ++s) {
+        const int32_t m = shared_[s];
         double ax = 0, ay = 0, az = 0, bx = 0, by = 0, bz = 0;
         for (int32_t q = off[m]; q < off[m + 1]; ++q) {
           if (!live[inc[q]]) continue;  // the zero of an apart pair: leaves the sum's bits
@@ -185,7 +213,33 @@ void System::compute_forces(int64_t step_index) {
         p_.ax[i] = ax; p_.ay[i] = ay; p_.az[i] = az;
         p_.bx[i] = bx; p_.by[i] = by; p_.bz[i] = bz;
       }
+    };
+    const std::size_t ns = shared_.size();
+#pragma omp parallel num_threads(nt) reduction(min : bad_pp, bad_pw)
+    {
+      const int th = omp_get_thread_num(), T = omp_get_num_threads();
+      if (T == nt) {
+        tev_[th].pp.clear();
+        tev_[th].pw.clear();
+        const double t0 = omp_get_wtime();
+        stage1(th, tev_[th], bad_pp, bad_pw);
+        block_time_[th] += omp_get_wtime() - t0;  // the balance of the next split (split_pass)
+#pragma omp barrier
+        stage2(ns * th / T, ns * (th + 1) / T);
+      } else if (th == 0) {  // fewer threads than asked for: the blocks one after the other
+        for (int t = 0; t < nt; ++t) {
+          tev_[t].pp.clear();
+          tev_[t].pw.clear();
+          stage1(t, tev_[t], bad_pp, bad_pw);
+        }
+        stage2(0, ns);
+      }
     }
+    // a block's wall entries are those of its particles: the new wall contacts in list order
+    std::vector<std::pair<int64_t, WallEvent>>& pw0 = tev_[0].pw;
+    for (int t = 1; t < nt; ++t) pw0.insert(pw0.end(), tev_[t].pw.begin(), tev_[t].pw.end());
+    std::sort(pw0.begin(), pw0.end(), [](const auto& a, const auto& b) { return a.first < b.first; });
+    for (int t = 1; t < nt; ++t) tev_[t].pw.clear();
   }
   // events and counters in list order, up to the first contact over the limit (a serial
   // pass stops there, before the walls)

@@ -92,6 +92,72 @@ void System::build_incidence() {
   }
   for (std::size_t k = 0; k < nw; ++k) inc_[cur[midx_[wpairs_[k].i]]++] = int32_t(2 * np + k);
   inc_valid_ = true;
+  split_threads_ = 0;
+}
+
+void System::split_pass(int nt) {
+  // Blocks of work in proportion to the rate each thread worked at since the last split
+  // (equal shares at first), each cut back to the start of the run of its first pair's first
+  // particle (pairs_ is sorted by i, then j): the pairs of a particle as the first of the two
+  // then lie in one block, the block of the particle. The work of a listed pair that touches
+  // (active) is that of the contact law; one apart costs its distance test, a small fraction
+  // (kApartWork). The rates also take in what the count misses (the slab at the floor has
+  // more wall contacts and denser contacts; a thread may share its core). The split does not
+  // change a bit of the results (every sum keeps the list order), only the balance.
+  constexpr double kApartWork = 0.2;
+  const std::size_t np = pairs_.size(), nw = wpairs_.size();
+  const int32_t n = int32_t(p_.size());
+  std::vector<double> work(np + 1, 0.0);
+  for (std::size_t k = 0; k < np; ++k) work[k + 1] = work[k] + (pairs_[k].active ? 1.0 : kApartWork);
+  std::vector<double> share(nt, 1.0 / nt);
+  if (int(block_time_.size()) == nt) {
+    double sum = 0.0;
+    for (int t = 0; t < nt; ++t) {
+      if (!(block_time_[t] > 0.0 && block_work_[t] > 0.0)) { sum = 0.0; break; }
+      share[t] = block_work_[t] / block_time_[t];
+      sum += share[t];
+    }
+    for (int t = 0; t < nt; ++t) share[t] = sum > 0.0 ? share[t] / sum : 1.0 / nt;
+  }
+  kcut_.assign(nt + 1, np);
+  icut_.assign(nt + 1, n);
+  kcut_[0] = 0;
+  icut_[0] = 0;
+  double cum = 0.0;
+  for (int t = 1; t < nt; ++t) {
+    cum += share[t - 1];
+    const double target = work[np] * cum;
+    std::size_t k = std::size_t(std::lower_bound(work.begin(), work.end(), target) - work.begin());
+    k = std::clamp(k, kcut_[t - 1], np);
+    while (k > kcut_[t - 1] && k < np && pairs_[k - 1].i == pairs_[k].i) --k;
+    kcut_[t] = k;
+    icut_[t] = k < np ? pairs_[k].i : n;
+  }
+  mcut_.resize(nt + 1);
+  for (int t = 0; t <= nt; ++t)
+    mcut_[t] = int32_t(std::lower_bound(members_.begin(), members_.end(), icut_[t]) - members_.begin());
+  // shared: the second particle of a pair in a block before its own
+  is_shared_.assign(p_.size(), 0);
+  for (int t = 0; t < nt; ++t)
+    for (std::size_t k = kcut_[t]; k < kcut_[t + 1]; ++k)
+      if (pairs_[k].j >= icut_[t + 1]) is_shared_[pairs_[k].j] = 1;
+  shared_.clear();
+  for (std::size_t m = 0; m < members_.size(); ++m)
+    if (is_shared_[members_[m]]) shared_.push_back(int32_t(m));
+  // wall entries by the block of their particle, in list order within a block
+  auto block = [&](int32_t i) {
+    return int(std::upper_bound(icut_.begin() + 1, icut_.end() - 1, i) - (icut_.begin() + 1));
+  };
+  woff_.assign(nt + 1, 0);
+  for (const auto& e : wpairs_) ++woff_[block(e.i) + 1];
+  for (int t = 0; t < nt; ++t) woff_[t + 1] += woff_[t];
+  wsplit_.resize(nw);
+  std::vector<int32_t> cur(woff_.begin(), woff_.end() - 1);
+  for (std::size_t k = 0; k < nw; ++k) wsplit_[cur[block(wpairs_[k].i)]++] = int32_t(k);
+  block_work_.assign(nt, 0.0);
+  for (int t = 0; t < nt; ++t) block_work_[t] = work[kcut_[t + 1]] - work[kcut_[t]];
+  block_time_.assign(nt, 0.0);
+  split_threads_ = nt;
 }
 
 void System::refresh_members() {
@@ -120,6 +186,15 @@ void System::rebuild_verlet() {
   for (std::size_t i = 0; i < n; ++i) rmax = std::max(rmax, p_.rad[i]);
   if (pp_contacts_) {
     grid_.build(p_.px.data(), p_.py.data(), p_.pz.data(), n, 2 * rmax + skin_);
+    if (n >= kSortMin) {
+      // renumber the particles in cell order (z, y, x): the contacts of a particle then lie
+      // in nearby memory, and a contiguous range of particles is a slab of space, which the
+      // force pass on several threads needs (forces.cpp). The order depends only on the
+      // positions, so the results stay the same on any thread count.
+      p_.permute(grid_.order());
+      grid_.renumbered();
+      la_grid_ = false;
+    }
     grid_.for_each_pair([&](int32_t i, int32_t j) {
       const Vec3 d{p_.px[j] - p_.px[i], p_.py[j] - p_.py[i], p_.pz[j] - p_.pz[i]};
       const double c = p_.rad[i] + p_.rad[j] + skin_;

@@ -1,5 +1,5 @@
 // SPDX-License-Identifier: GPL-3.0-or-later
-// Particle storage (see particles.hpp): insertion, removal by swap, reservation.
+// Particle storage (see particles.hpp): insertion, removal by swap, reservation, renumbering.
 #include "dem/particles.hpp"
 
 namespace powderstream::dem {
@@ -37,6 +37,18 @@ void Particles::swap_remove(std::size_t i) {
     mv(*v);
   for (auto* v : {&mat, &ncoll, &nwall, &slot}) mv(*v);
   mv(id);
+}
+
+void Particles::permute(const std::vector<int32_t>& order) {
+  auto apply = [&](auto& v) {
+    auto old = v;
+    for (std::size_t k = 0; k < order.size(); ++k) v[k] = old[order[k]];
+  };
+  for (auto* v : {&px, &py, &pz, &vx, &vy, &vz, &wx, &wy, &wz, &ax, &ay, &az, &bx, &by, &bz,
+                  &ex, &ey, &ez, &rad, &mass, &invm, &invI})
+    apply(*v);
+  for (auto* v : {&mat, &ncoll, &nwall, &slot}) apply(*v);
+  apply(id);
 }
 
 }  // namespace powderstream::dem

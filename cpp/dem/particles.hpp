@@ -24,6 +24,8 @@ struct Particles {
   std::size_t size() const { return id.size(); }
   void push(int64_t pid, Vec3 x, Vec3 v, Vec3 w, double r, double m, int material, int32_t s);
   void swap_remove(std::size_t i);
+  // renumber: the particle at new index k is the one at old index order[k] (a permutation)
+  void permute(const std::vector<int32_t>& order);
   void reserve(std::size_t n);
 };
 

@@ -199,6 +199,7 @@ class System {
   // Write the inline history of the pair lists to the id-keyed maps (when they are stale).
   void sync_history() const;
   void build_incidence();
+  void split_pass(int nt);
   void kick_spin_members();
   void kick_drift_all(int64_t step_index);
   void kick_drift_members(int64_t step_index);
@@ -217,6 +218,10 @@ class System {
                         Vec3 x0, Vec3 v0, Vec3 a0, double t0, double dt) const;
   int32_t slot_of(double z, bool strict) const;
   [[noreturn]] void unstable(int64_t step_index, int64_t pid, const std::string& what) const;
+
+  // The global mode renumbers the particles in cell order at each Verlet rebuild from this many
+  // particles on (rebuild_verlet); below it the order of insertion stays.
+  static constexpr std::size_t kSortMin = 8192;
 
   static uint64_t pp_key(int64_t a, int64_t b) {
     return a < b ? (uint64_t(a) << 32) | uint64_t(b) : (uint64_t(b) << 32) | uint64_t(a);
@@ -269,6 +274,19 @@ class System {
   std::vector<uint8_t> live_;  // per record: written by an open contact in this pass
   std::vector<int32_t> inc_off_, inc_, midx_;
   bool inc_valid_ = false;  // inc_ matches the current lists (reset by refresh_members)
+  // The split of the pass among threads (forces.cpp, split_pass): block t takes the pairs
+  // [kcut_[t], kcut_[t+1]) (whole runs of one first particle), the particles
+  // [icut_[t], icut_[t+1]), their members [mcut_[t], mcut_[t+1]) and their wall entries; a
+  // particle that gets a contact from another block's pairs is shared (is_shared_; its records
+  // are summed in stage 2, shared_: its member index).
+  std::vector<std::size_t> kcut_;
+  std::vector<int32_t> icut_, mcut_, shared_;
+  std::vector<int32_t> wsplit_, woff_;  // wall entries by block: wsplit_[woff_[t] .. woff_[t+1])
+  std::vector<uint8_t> is_shared_;  // per particle
+  int split_threads_ = 0;           // the thread count of the split (0: none)
+  // per block since the split: the work given to it (split_pass's units) and the wall time
+  // its first stage took [s]; the next split gives each block work in proportion to its rate
+  std::vector<double> block_work_, block_time_;
   struct ThreadEvents {
     std::vector<std::pair<int64_t, CollisionEvent>> pp;  // (pair index, event)
     std::vector<std::pair<int64_t, WallEvent>> pw;

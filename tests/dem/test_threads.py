@@ -125,3 +125,66 @@ def test_overlap_limit_reported_on_two_threads():
         msgs.append(str(ei.value))
         core_common.set_threads(DEFAULT_THREADS)
     assert msgs[0] == msgs[1] and "overlap with particle" in msgs[0]
+
+
+def lattice_bed(threads: int, m: int = 22):
+    """m^3 spheres (10,648 for m = 22: above the 8192 from which the global mode renumbers the
+    particles in cell order) on a cubic lattice of spacing 2 r (1 - 0.002), in a shuffled order of
+    insertion (so the renumbering moves every particle), with random velocities: six contacts per
+    particle pushing the bed apart, a floor and a side wall."""
+    core_common.set_threads(threads)
+    r = 37.5e-6
+    rng = np.random.default_rng(5)
+    g = np.arange(m) * 2.0 * r * (1.0 - 0.002) + r
+    x = np.stack(np.meshgrid(g, g, g, indexing="ij"), axis=-1).reshape(-1, 3)
+    x = x[rng.permutation(len(x))] + rng.normal(0.0, 1e-3 * r, x.shape)
+    s = System("hertz_mindlin", gravity=(0, 0, -2e4), dt=2e-9, flight_step=2e-7, skin=5e-6)
+    s.add_material(STEEL)
+    s.add_spheres(x, radii=np.full(len(x), r), velocities=rng.normal(0.0, 0.2, x.shape))
+    s.add_plane((0, 0, 0), (0, 0, 1), name="floor")
+    s.add_plane((0, 0, 0), (1, 0, 0), name="side")
+    return s
+
+
+def by_id(s):
+    o = np.argsort(s.ids())
+    return {"x": s.positions()[o], "v": s.velocities()[o], "w": s.angular_velocities()[o],
+            "coll": np.sort(s.collisions()["time"]), "wall": np.sort(s.wall_collisions()["time"]),
+            "energy": np.array([s.contact_energy()])}
+
+
+def test_renumbered_bed_same_bits_on_one_two_three_threads():
+    """The global mode renumbers a large bed in cell order (the ids are no longer in index order
+    after the first list) and splits the pass into blocks of particles (slabs) with shared
+    particles at their faces: 1, 2 and 3 threads give the same bits per particle id, the
+    collision events included, and so do an advance read back (checkpoint state, energy)
+    between its parts and one restored from a checkpoint halfway (their stored energy to
+    round-off: see below)."""
+    out = {}
+    for threads in (1, 2, 3):
+        s = lattice_bed(threads)
+        s.advance_steps(300, multirate=False)
+        assert not np.array_equal(s.ids(), np.sort(s.ids()))  # renumbered (the insertion was shuffled)
+        assert s.stats()["contacts_pp"] > 2 * s.n
+        out[threads] = by_id(s)
+    s = lattice_bed(2)
+    for _ in range(3):
+        s.advance_steps(100, multirate=False)
+        s.state()
+        s.contact_energy()
+    out["split"] = by_id(s)
+    s = lattice_bed(2)
+    s.advance_steps(150, multirate=False)
+    state = s.state()
+    s = lattice_bed(1).restore(state)  # a checkpoint of the renumbered bed, continued on one thread
+    s.advance_steps(150, multirate=False)
+    out["restored"] = by_id(s)
+    core_common.set_threads(DEFAULT_THREADS)
+    for key in (2, 3, "split", "restored"):
+        for k, a in out[1].items():
+            if key in ("split", "restored") and k == "energy":
+                # summed over the history map in its iteration order, which depends on when
+                # its entries were written: the same to round-off
+                np.testing.assert_allclose(out[key][k], a, rtol=1e-12)
+            else:
+                assert np.array_equal(a, out[key][k]), (key, k)
