@@ -9,8 +9,8 @@ the process started with: ``OMP_NUM_THREADS``, else the cores it may run on).
 
 Why: every parallel loop of the solvers waits for its slowest thread, and a thread that shares
 its core with a busy process is descheduled for a time slice at a time, so the whole team waits.
-Beside two busy processes on two cores the main job took 3.0x its quiet time on two threads and
-2.4x on one (``benchmarks/coupling/results/main_job_avx512.md``). The thread count changes the
+Beside two busy processes on two cores one thread runs the main job faster than two
+(``benchmarks/coupling/results/main_job_under_load.md``). The thread count changes the
 speed only: every reduction of the compiled core is summed in an order fixed by the grid rows
 and the pair lists, not by the threads, so the results are the same bits on any count.
 """
@@ -20,7 +20,6 @@ from __future__ import annotations
 import logging
 import os
 import time
-from collections.abc import Callable
 
 from ..outputs.summary import quantity
 
@@ -65,26 +64,23 @@ class CpuLoad:
         return total
 
 
-
 class ThreadPolicy:
     """Sets and, for ``requested = 0``, adapts the process's OpenMP thread count.
 
-    ``update()`` is called between solver steps; it measures at most once per window. ``free``
-    (tests): a function of the current thread count giving the free cores, in place of the
-    measurement. ``seconds`` holds the wall time [s] spent at each thread count (summary.json:
+    ``update()`` is called between solver steps; it measures at most once per window.
+    ``seconds`` holds the wall time [s] spent at each thread count (summary.json:
     ``run.thread_wall_time``, the counts and the wall time at each)."""
 
-    def __init__(self, requested: int, *, free: Callable[[int], float] | None = None) -> None:
+    def __init__(self, requested: int) -> None:
         from .._core import _common
 
         self._common = _common
         self.requested = int(requested)
         self.start_threads = int(_common.max_threads())
         self.seconds: dict[int, float] = {}
-        self._free = free
         self._load: CpuLoad | None = None
         self.cap = self.requested if self.requested > 0 else self.start_threads
-        if self.requested == 0 and free is None:
+        if self.requested == 0:
             try:
                 self._load = CpuLoad(usable_cpus())
             except (ImportError, OSError, RuntimeError) as exc:  # no CPU statistics: all threads
@@ -100,26 +96,22 @@ class ThreadPolicy:
 
     @property
     def adaptive(self) -> bool:
-        return self.requested == 0 and (self._load is not None or self._free is not None)
+        return self.requested == 0 and self._load is not None
 
     def update(self) -> None:
         now = time.perf_counter()
         dt = now - self._t0
         if not self.adaptive or dt < WINDOW:
             return
-        if self._free is not None:
-            free = self._free(self.threads)
-        else:
-            busy, own = self._load.busy(), own_cpu_time()
-            others = max(0.0, (busy - self._busy0) - (own - self._own0)) / dt
-            free = self._load.cores - others
-            self._busy0, self._own0 = busy, own
+        busy, own = self._load.busy(), own_cpu_time()
+        others = max(0.0, (busy - self._busy0) - (own - self._own0)) / dt
+        free = self._load.cores - others
+        self._busy0, self._own0 = busy, own
         self.seconds[self.threads] = self.seconds.get(self.threads, 0.0) + dt
         self._t0 = now
         n = max(1, min(self.cap, int(free + 0.5)))
         if n != self.threads:
-            log.info("threads: %d -> %d (%.2g of %d cores free)", self.threads, n, free,
-                     self._load.cores if self._load is not None else self.cap)
+            log.info("threads: %d -> %d (%.2g of %d cores free)", self.threads, n, free, self._load.cores)
             self.threads = n
             self._common.set_threads(n)
 
