@@ -220,7 +220,7 @@ def summary_tree(case) -> str:
         ("dem", f"{case.dem.contact_law}, step = {case.dem.timestep_fraction:g} x critical" + (f", multi-rate (flight step <= {case.dem.flight_step * 1e6:g} µs)" if case.dem.multirate else "") + e_note),
         ("cfd", f"Courant {case.cfd.courant:g}, step <= {case.cfd.max_timestep:g} s, PISO {case.cfd.piso_correctors} correctors"),
         ("coupling", f"{case.coupling.mode}, drag {case.coupling.drag}, deposit {case.coupling.deposit}"),
-        ("run", f"{case.run.end_time * 1e3:g} ms on {case.run.backend}, threads {case.run.threads or 'all'}, seed {case.seed}"),
+        ("run", f"{case.run.end_time * 1e3:g} ms on {case.run.backend}, {f'threads {case.run.threads}' if case.run.threads else 'a thread per free core'}, seed {case.seed}"),
     ]
     if case.laser.enabled:
         lz = case.laser
