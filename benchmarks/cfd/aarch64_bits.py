@@ -110,7 +110,7 @@ def main() -> None:
     lines = ["# The gas solver on aarch64 (NEON) against x86-64: the same bits?", "", "```", cmd, "```", "",
              f"Host: {info['cpu']}; SIMD flags {' '.join(info['simd_flags'])}; {info['cores']} cores; "
              f"{info['compiler']}; cross compiler: {sh([CROSS, '--version']).splitlines()[0]}; "
-             f"{sh([QEMU[0], '--version']).splitlines()[0]}.",
+             f"{sh([QEMU[0], '--version']).splitlines()[0]}. Load (`uptime`) before: {info['uptime']}.",
              f"Flags of every build: `{' '.join(FLAGS)}` and the path's `-march` (the exchange also "
              f"`{' '.join(COUPLING_FLAGS)}`). Gas: {a.steps} steps after the driver's 2 warm-up steps. "
              "The aarch64 wall times are qemu's emulation, not an ARM machine's.", "",
