@@ -107,14 +107,17 @@ endforeach()
 if(POWDERSTREAM_BENCHMARKS)
   powderstream_add_variants(_dem_bench benchmarks/dem/dem_bench_module.cpp ${dem_sources})
 endif()
-# The coupling's drag loop vectorises only if sqrt() need not set errno; the results are the same
-# bits (errno is the only difference, and nothing reads it). Its passes gain ~15 % from 512-bit
+# The coupling's drag loop and the DEM's batched contact pass vectorise only if sqrt() need not
+# set errno; the results are the same bits (errno is the only difference, and nothing reads it).
+# The coupling's passes gain ~15 % from 512-bit
 # vectors where the CPU has them (GCC defaults to 256); lane-wise arithmetic, no vectorised
 # floating-point reductions, so the same bits at any width (benchmarks/coupling/results/exchange.md).
 foreach(path ${POWDERSTREAM_PATHS})
-  if(TARGET _coupling_${path})
-    target_compile_options(_coupling_${path} PRIVATE -fno-math-errno)
-  endif()
+  foreach(module _coupling _dem _dem_bench)
+    if(TARGET ${module}_${path})
+      target_compile_options(${module}_${path} PRIVATE -fno-math-errno)
+    endif()
+  endforeach()
 endforeach()
 if(TARGET _coupling_avx512)
   target_compile_options(_coupling_avx512 PRIVATE -mprefer-vector-width=512)

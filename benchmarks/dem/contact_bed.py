@@ -273,6 +273,9 @@ def main() -> None:
                     help="interpreter of another powderstream build, timed in the same sitting")
     ap.add_argument("--no-lammps", action="store_true")
     ap.add_argument("--tag", default="")
+    ap.add_argument("--rounds", type=int, default=3,
+                    help="rounds of every run, interleaved (ours, baseline, LAMMPS on 1 thread, then on 2); "
+                         "each run's best round counts (a shared machine only ever slows a run down)")
     ap.add_argument("--worker", action="store_true", help=argparse.SUPPRESS)
     ap.add_argument("--state", default=None, help=argparse.SUPPRESS)
     ap.add_argument("--threads", type=int, default=1, help=argparse.SUPPRESS)
@@ -292,16 +295,23 @@ def main() -> None:
                            "gamma_ours": gamma, "tsuji_alpha": alpha, "lammps_restitution_input": e_deck,
                            "start": start, "OMP_WAIT_POLICY": os.environ.get("OMP_WAIT_POLICY", "(default)")}}
     runs = [("ours", None)] + ([("baseline", args.baseline_python)] if args.baseline_python else [])
-    for tag, pp in runs:
-        for th in (1, 2):
-            res[f"{tag}_{th}"] = ours(state, args.steps, th, tag, pp)
-            print(tag, th, res[f"{tag}_{th}"], flush=True)
+    data = args.work / "contact_bed.data"
     if not args.no_lammps:
-        data = args.work / "contact_bed.data"
         write_data(data, b)
-        for nr in (1, 2):
-            res[f"lammps_{nr}"] = lammps(data, args.steps, nr, e_deck, b["L"])
-            print("lammps", nr, res[f"lammps_{nr}"], flush=True)
+    rounds: dict = {}
+    for rnd in range(args.rounds):
+        for th in (1, 2):
+            for tag, pp in runs:
+                rounds.setdefault(f"{tag}_{th}", []).append(ours(state, args.steps, th, tag, pp))
+                print(rnd, tag, th, rounds[f"{tag}_{th}"][-1], flush=True)
+            if not args.no_lammps:
+                rounds.setdefault(f"lammps_{th}", []).append(lammps(data, args.steps, th, e_deck, b["L"]))
+                print(rnd, "lammps", th, rounds[f"lammps_{th}"][-1], flush=True)
+    for k, rs in rounds.items():
+        ok = [r for r in rs if isinstance(r, dict)]
+        res[k] = max(ok, key=lambda r: r["particle_steps_per_s"]) if ok else None
+    res["rounds"] = {k: [r.get("particle_steps_per_s") if isinstance(r, dict) else None for r in rs]
+                     for k, rs in rounds.items()}
 
     def rate(k):
         v = res.get(k)
@@ -345,7 +355,7 @@ def main() -> None:
              "| run | particle-steps/s (wall) | per CPU second | wall [s] | CPU [s] | KE end [J] | mean overlap end [m] | contacts/particle end |",
              "|---|---|---|---|---|---|---|---|"]
     for k, v in res.items():
-        if k in ("setup", "ratios", "cpu_ratios", "end_state_relative_difference") or not isinstance(v, dict):
+        if k in ("setup", "ratios", "cpu_ratios", "end_state_relative_difference", "rounds") or not isinstance(v, dict):
             continue
         if "error" in v:
             lines.append(f"| {k} | error | | | | | | |")
@@ -354,6 +364,9 @@ def main() -> None:
         cpu = v.get("cpu_s", v.get("cpu_s_whole_process"))
         lines.append(f"| {k} | {v['particle_steps_per_s']:.3g} | {cpu_rate(k) or 0:.3g} | {v['wall_s']:.2f} | {cpu:.2f} | "
                      f"{es['kinetic_energy_J']:.5g} | {es['mean_overlap_m']:.5g} | {es['contacts_per_particle']:.3f} |")
+    lines += ["", f"Each run's best of {args.rounds} interleaved rounds (particle-steps/s of every round: "
+              + "; ".join(f"{k} " + ", ".join(f"{x:.3g}" if x else "-" for x in xs) for k, xs in res["rounds"].items())
+              + f"). Load average at the end: {tuple(round(x, 2) for x in os.getloadavg())}."]
     lines += ["", "| ratio (particle-steps/s) | value |", "|---|---|"]
     lines += [f"| {k} | {v:.2f} |" for k, v in ratios.items()]
     lines += ["", "| ratio (particle-steps per CPU second, one thread) | value |", "|---|---|"]

@@ -16,6 +16,7 @@
 #include <stdexcept>
 #include <type_traits>
 
+#include "common/blend.hpp"
 #include "dem/vec3.hpp"
 
 namespace powderstream::dem {
@@ -136,22 +137,19 @@ inline PairTable make_pair_table(const Material& a, const Material& b) {
 // Linear (YADE Ip2_FrictMat_FrictMat_FrictPhys): k_n = 2 E1 r1 E2 r2 / (E1 r1 + E2 r2),
 // k_s = ratio k_n.
 template <LawKind L>
-inline ContactConst pair_const(const PairTable& t, double r1, double r2, double m1, double m2,
-                               double shear_ratio) {
-  ContactConst c;
-  c.mu = t.mu;
+inline __attribute__((always_inline)) ContactConst pair_const(const PairTable& t, double r1,
+                                                              double r2, double m1, double m2,
+                                                              double shear_ratio) {
+  // (built as one aggregate, not field by field: GCC then keeps it in registers in the
+  // vectorised pair pass)
   if constexpr (L == LawKind::Linear) {
     const double a = t.E1 * r1, b = t.E2 * r2;
-    c.kn = 2.0 * a * b / (a + b);
-    c.ks = shear_ratio * c.kn;
+    const double kn = 2.0 * a * b / (a + b);
+    return ContactConst{kn, shear_ratio * kn, 0.0, 0.0, 0.0, 0.0, 0.0, t.mu};
   } else {
-    c.Estar = t.Estar;
-    c.Gstar = t.Gstar;
-    c.Rstar = r1 * r2 / (r1 + r2);
-    c.mstar = m1 * m2 / (m1 + m2);
-    c.gamma = t.gamma;
+    return ContactConst{0.0, 0.0, t.Estar, t.Gstar, r1 * r2 / (r1 + r2), m1 * m2 / (m1 + m2),
+                        t.gamma, t.mu};
   }
-  return c;
 }
 
 // Constants of a particle-wall contact (the wall has infinite mass).
@@ -192,38 +190,42 @@ inline ContactConst wall_const(const PairTable& t, double r1, double m1, double 
 // CundallStrack semantics): the stored spring is first carried with the contact - projected
 // into the new contact plane with its magnitude kept, then turned by the twist about n -
 // then incremented by -k_t v_t h and capped at mu f_n (Coulomb sliding).
+// Written with selects (blend) instead of branches, so that the batched pair pass (forces.cpp)
+// vectorises; a select takes one of two computed values, so the results are those of the
+// branches bit for bit (an unselected quotient may be 0/0 and is never used).
 template <LawKind L>
-inline Vec3 contact_force(const ContactConst& c, double delta, Vec3 n, Vec3 vrel, double twist,
-                          double h, Spring& s, Vec3& ft, double& fn) {
+inline __attribute__((always_inline)) Vec3 contact_force(const ContactConst& c, double delta,
+                                                         Vec3 n, Vec3 vrel, double twist,
+                                                         double h, Spring& s, Vec3& ft,
+                                                         double& fn) {
   const double vn = dot(vrel, n);  // [m/s] approach speed (> 0 when closing)
   const Vec3 vt = vrel - vn * n;   // [m/s] sliding velocity in the contact plane
-  // Carry the old spring with the contact frame.
-  Vec3 f = s.f;
-  const double f0 = norm2(f);
-  if (f0 > 0.0) {
-    f -= dot(f, n) * n;
-    const double f1 = norm2(f);
-    if (f1 > 0.0) f *= std::sqrt(f0 / f1);
-    f += twist * cross(n, f);
-  }
+  // Carry the old spring with the contact frame (a spring of zero stays zero).
+  const Vec3 f_old = s.f;
+  const double f0 = norm2(f_old);
+  Vec3 fp = f_old - dot(f_old, n) * n;
+  const double f1 = norm2(fp);
+  fp = select(f1 > 0.0, std::sqrt(f0 / f1) * fp, fp);  // magnitude kept
+  fp += twist * cross(n, fp);
+  Vec3 f = select(f0 > 0.0, fp, f_old);
   double kt;
   if constexpr (L == LawKind::Linear) {
     fn = c.kn * delta;
     kt = c.ks;
   } else {
     const double sq = std::sqrt(c.Rstar * delta);  // [m]
-    fn = (4.0 / 3.0) * c.Estar * sq * delta;       // Hertz (1882)
-    if (c.gamma > 0.0) {
-      const double Sn = 2.0 * c.Estar * sq;  // [N/m] tangent normal stiffness
-      fn += c.gamma * std::sqrt(c.mstar * Sn) * vn;
-      if (fn < 0.0) fn = 0.0;  // no attraction (included in the gamma(e) calibration)
-    }
+    const double fh = (4.0 / 3.0) * c.Estar * sq * delta;  // Hertz (1882)
+    const double Sn = 2.0 * c.Estar * sq;  // [N/m] tangent normal stiffness
+    const double fd = fh + c.gamma * std::sqrt(c.mstar * Sn) * vn;
+    // no attraction (included in the gamma(e) calibration)
+    fn = blend(c.gamma > 0.0, blend(fd < 0.0, 0.0, fd), fh);
     kt = 8.0 * c.Gstar * sq;  // Mindlin (1949) no-slip tangential stiffness [N/m]
   }
   f -= (kt * h) * vt;
   const double cap = c.mu * fn;  // [N] Coulomb limit
   const double fm2 = norm2(f);
-  if (fm2 > cap * cap) f *= (fm2 > 0.0 ? cap / std::sqrt(fm2) : 0.0);
+  const double slide = blend(fm2 > 0.0, cap / std::sqrt(fm2), 0.0);
+  f = select(fm2 > cap * cap, slide * f, f);
   s.f = f;
   ft = f;
   return f - fn * n;

@@ -37,43 +37,157 @@ void System::compute_forces(int64_t step_index) {
   int64_t bad_pp = kNone, bad_pw = kNone;  // first pair / wall entry over the overlap limit
   enum : int { kOpen = 0, kApart = 1, kBad = 2 };
 
-  // pair k: its two records; kApart (records not written) when the spheres do not touch
-  auto pair = [&](std::size_t k, ThreadEvents& ev, Half& hi, Half& hj) __attribute__((always_inline)) -> int {
-    PairEntry& e = pairs_[k];
-    const int32_t i = e.i, j = e.j;
-    const Vec3 d{p_.px[j] - p_.px[i], p_.py[j] - p_.py[i], p_.pz[j] - p_.pz[i]};
-    const double rs = p_.rad[i] + p_.rad[j];
+  // The pairs are evaluated in batches of kBatch list entries, in three passes: (a) which
+  // entries touch, and the inputs of those that do, gathered; (b) the contact of each touching
+  // one, vectorised over them (the contact law is written with selects, contact_laws.hpp);
+  // (c) in list order, the entry's state, a new contact's event and what it adds to its two
+  // bodies (pair_range). Lane-wise IEEE arithmetic, so the values are those of a scalar pass
+  // bit for bit on every path (benchmarks/dem/results/contact_bed_avx512.md).
+  const PairEntry* pe = pairs_.data();  // (not restrict: pass (c) writes the entries)
+  const double* __restrict px = p_.px.data();
+  const double* __restrict py = p_.py.data();
+  const double* __restrict pz = p_.pz.data();
+  const double* __restrict vx = p_.vx.data();
+  const double* __restrict vy = p_.vy.data();
+  const double* __restrict vz = p_.vz.data();
+  const double* __restrict wx = p_.wx.data();
+  const double* __restrict wy = p_.wy.data();
+  const double* __restrict wz = p_.wz.data();
+  const double* __restrict rad = p_.rad.data();
+  const double* __restrict mass = p_.mass.data();
+  const double* __restrict invm = p_.invm.data();
+  const double* __restrict invI = p_.invI.data();
+  const int32_t* __restrict mat = p_.mat.data();
+  const PairTable* __restrict table = table_.data();
+  const double max_overlap = max_overlap_, shear_ratio = shear_ratio_;
+  const int32_t nm_i = int32_t(nm);
+  // the geometry of pair (i, j): separation, overlap, unit normal from i to j, lever arms [m]
+  // and the velocity difference (the batch and the new-contact event compute the same numbers)
+  struct Geometry {
+    Vec3 d;
+    double rs, d2, dist, delta;
+    Vec3 n;
+    double ai, aj;
+    Vec3 dv;
+  };
+  auto geometry = [&](int32_t i, int32_t j) __attribute__((always_inline)) {
+    // (one aggregate, as pair_const: kept in registers in the vectorised pass)
+    const Vec3 d{px[j] - px[i], py[j] - py[i], pz[j] - pz[i]};
+    const double rs = rad[i] + rad[j];
     const double d2 = norm2(d);
-    if (d2 >= rs * rs) {
-      if (e.active) { e.active = false; e.s = Spring{}; }
-      return kApart;  // no record: nothing is added
-    }
     const double dist = std::sqrt(d2);
     const double delta = rs - dist;
-    const Vec3 n = (1.0 / dist) * d;  // from i to j
-    if (delta > max_overlap_ * std::min(p_.rad[i], p_.rad[j])) return kBad;
-    const double ai = p_.rad[i] - 0.5 * delta, aj = p_.rad[j] - 0.5 * delta;  // lever arms [m]
-    const Vec3 wi{p_.wx[i], p_.wy[i], p_.wz[i]}, wj{p_.wx[j], p_.wy[j], p_.wz[j]};
-    const Vec3 dv{p_.vx[i] - p_.vx[j], p_.vy[i] - p_.vy[j], p_.vz[i] - p_.vz[j]};
-    const Vec3 vrel = dv + cross(ai * wi + aj * wj, n);
-    if (!e.active) {
-      e.active = true;
-      e.s = Spring{};
-      const Vec3 xi{p_.px[i], p_.py[i], p_.pz[i]};
-      ev.pp.push_back({int64_t(k), CollisionEvent{t, xi + ai * n, dot(dv, n), p_.id[i], p_.id[j]}});
+    return Geometry{d, rs, d2, dist, delta, (1.0 / dist) * d, rad[i] - 0.5 * delta,
+                    rad[j] - 0.5 * delta, Vec3{vx[i] - vx[j], vy[i] - vy[j], vz[i] - vz[j]}};
+  };
+  constexpr int kBatch = 128;
+  // (the list entries are 48-byte structures, whose fields GCC does not load as strided
+  // vectors: what the vectorised passes read of them is first copied into the batch's arrays)
+  struct Batch {
+    int32_t touch[kBatch];  // per entry: the spheres touch (32-bit: a byte may alias anything)
+    // per touching entry, in list order: its place in the batch, its particles, their
+    // materials, its spring before the step (zero for a new contact) [N]; then from pass (b)
+    // the overlap over the limit, the updated spring [N], what it adds to body i (ax, ay, az,
+    // bx, by, bz) and to body j
+    int32_t at[kBatch], ti[kBatch], tj[kBatch];
+    int32_t tab[kBatch];  // table_'s entry (32-bit: NEON has no 64-bit integer multiply)
+    double fx[kBatch], fy[kBatch], fz[kBatch];
+    int32_t bad[kBatch];
+    double sx[kBatch], sy[kBatch], sz[kBatch];
+    double hv[12][kBatch];
+  };
+  // passes (a) and (b) over the entries [k0, k0 + nb); returns the number touching
+  auto pair_batch = [&](std::size_t k0, int nb, Batch& B) __attribute__((always_inline)) {
+    // (a) in one scalar pass over the entries, each read once: which touch, and the inputs
+    // of those that do (the compaction would not vectorise without AVX-512's compress)
+    int nt = 0;
+    for (int q = 0; q < nb; ++q) {
+      const PairEntry& e = pe[k0 + q];
+      const int32_t i = e.i, j = e.j;
+      const double dx = px[j] - px[i], dy = py[j] - py[i], dz = pz[j] - pz[i];
+      const double rs = rad[i] + rad[j];
+      const bool touch = dx * dx + dy * dy + dz * dz < rs * rs;
+      const Vec3 f = e.active ? e.s.f : Vec3{};  // a new contact's spring starts at zero
+      B.touch[q] = touch;
+      B.at[nt] = q;
+      B.ti[nt] = i;
+      B.tj[nt] = j;
+      B.tab[nt] = int32_t(mat[i] * nm_i + mat[j]);
+      B.fx[nt] = f.x;
+      B.fy[nt] = f.y;
+      B.fz[nt] = f.z;
+      nt += touch;
     }
-    const double twist = 0.5 * h * dot(wi + wj, n);
-    const ContactConst c = pair_const<L>(table_[p_.mat[i] * nm + p_.mat[j]], p_.rad[i], p_.rad[j],
-                                         p_.mass[i], p_.mass[j], shear_ratio_);
-    Vec3 ft;
-    double fn;
-    const Vec3 F = contact_force<L>(c, delta, n, vrel, twist, h, e.s, ft, fn);
-    const double imi = p_.invm[i], imj = p_.invm[j];
-    const Vec3 tq = cross(n, ft);  // torque per unit lever arm, same sign on both bodies
-    const double ci = ai * p_.invI[i], cj = aj * p_.invI[j];
-    hi = Half{F.x * imi, F.y * imi, F.z * imi, ci * tq.x, ci * tq.y, ci * tq.z};
-    hj = Half{-(F.x * imj), -(F.y * imj), -(F.z * imj), cj * tq.x, cj * tq.y, cj * tq.z};
-    return kOpen;
+    // (b) the contacts of the touching entries, vectorised by the compiler at -O3 (not with
+    // omp simd: it turns the inlined aggregates into per-lane arrays in memory, which blocks it)
+    for (int m = 0; m < nt; ++m) {
+      const int32_t i = B.ti[m], j = B.tj[m];
+      const Geometry q = geometry(i, j);
+      B.bad[m] = q.delta > max_overlap * std::min(rad[i], rad[j]);
+      const Vec3 wi{wx[i], wy[i], wz[i]}, wj{wx[j], wy[j], wz[j]};
+      const Vec3 vrel = q.dv + cross(q.ai * wi + q.aj * wj, q.n);
+      const double twist = 0.5 * h * dot(wi + wj, q.n);
+      const ContactConst c = pair_const<L>(table[B.tab[m]], rad[i], rad[j], mass[i], mass[j],
+                                           shear_ratio);
+      Spring s{Vec3{B.fx[m], B.fy[m], B.fz[m]}};
+      Vec3 ft;
+      double fn;
+      const Vec3 F = contact_force<L>(c, q.delta, q.n, vrel, twist, h, s, ft, fn);
+      const double imi = invm[i], imj = invm[j];
+      const Vec3 tq = cross(q.n, ft);  // torque per unit lever arm, same sign on both bodies
+      const double ci = q.ai * invI[i], cj = q.aj * invI[j];
+      B.sx[m] = s.f.x;
+      B.sy[m] = s.f.y;
+      B.sz[m] = s.f.z;
+      B.hv[0][m] = F.x * imi;
+      B.hv[1][m] = F.y * imi;
+      B.hv[2][m] = F.z * imi;
+      B.hv[3][m] = ci * tq.x;
+      B.hv[4][m] = ci * tq.y;
+      B.hv[5][m] = ci * tq.z;
+      B.hv[6][m] = -(F.x * imj);
+      B.hv[7][m] = -(F.y * imj);
+      B.hv[8][m] = -(F.z * imj);
+      B.hv[9][m] = cj * tq.x;
+      B.hv[10][m] = cj * tq.y;
+      B.hv[11][m] = cj * tq.z;
+    }
+    return nt;
+  };
+  // Pass (c) over the pairs [k0, k1), batch by batch in list order: an entry apart closes its
+  // contact (apart(k)); a touching one over the overlap limit stops the pass and is returned;
+  // an open one stores its spring, records the event of a new contact and gives its two records
+  // to open(k, hi, hj). Returns kNone when every entry passed.
+  auto pair_range = [&](std::size_t k0, std::size_t k1, ThreadEvents& ev, auto&& open,
+                        auto&& apart) -> int64_t {
+    Batch B;
+    for (std::size_t b0 = k0; b0 < k1; b0 += kBatch) {
+      const int nb = int(std::min<std::size_t>(kBatch, k1 - b0));
+      pair_batch(b0, nb, B);
+      int m = 0;
+      for (int q = 0; q < nb; ++q) {
+        const std::size_t k = b0 + std::size_t(q);
+        PairEntry& e = pairs_[k];
+        if (!B.touch[q]) {
+          if (e.active) { e.active = false; e.s = Spring{}; }
+          apart(k);
+          continue;
+        }
+        if (B.bad[m]) return int64_t(k);
+        if (!e.active) {
+          e.active = true;
+          const Geometry g = geometry(e.i, e.j);
+          const Vec3 xi{px[e.i], py[e.i], pz[e.i]};
+          ev.pp.push_back({int64_t(k), CollisionEvent{t, xi + g.ai * g.n, dot(g.dv, g.n),
+                                                      p_.id[e.i], p_.id[e.j]}});
+        }
+        e.s.f = Vec3{B.sx[m], B.sy[m], B.sz[m]};
+        open(k, Half{B.hv[0][m], B.hv[1][m], B.hv[2][m], B.hv[3][m], B.hv[4][m], B.hv[5][m]},
+             Half{B.hv[6][m], B.hv[7][m], B.hv[8][m], B.hv[9][m], B.hv[10][m], B.hv[11][m]});
+        ++m;
+      }
+    }
+    return kNone;
   };
   // wall entry k: its record
   auto wall = [&](std::size_t k, ThreadEvents& ev, Half& out) __attribute__((always_inline)) -> int {
@@ -130,12 +244,14 @@ void System::compute_forces(int64_t step_index) {
       p_.ax[i] = p_.ay[i] = p_.az[i] = 0.0;
       p_.bx[i] = p_.by[i] = p_.bz[i] = 0.0;
     }
-    Half hi, hj;
-    for (std::size_t k = 0; k < np; ++k) {
-      const int st = pair(k, ev, hi, hj);
-      if (st == kBad) { bad_pp = int64_t(k); break; }
-      if (st == kOpen) { add(pairs_[k].i, hi); add(pairs_[k].j, hj); }
-    }
+    bad_pp = pair_range(
+        0, np, ev,
+        [&](std::size_t k, const Half& hi, const Half& hj) {
+          add(pairs_[k].i, hi);
+          add(pairs_[k].j, hj);
+        },
+        [](std::size_t) {});
+    Half hi;
     for (std::size_t k = 0; k < nw && bad_pp == kNone; ++k) {
       const int st = wall(k, ev, hi);
       if (st == kBad) { bad_pw = int64_t(k); break; }
@@ -158,27 +274,32 @@ void System::compute_forces(int64_t step_index) {
         p_.ax[i] = p_.ay[i] = p_.az[i] = 0.0;
         p_.bx[i] = p_.by[i] = p_.bz[i] = 0.0;
       }
-      Half hi, hj;
-      for (std::size_t k = kcut_[t]; k < kcut_[t + 1]; ++k) {
-        const int st = pair(k, ev, hi, hj);
-        if (st == kBad) {
-          bpp = std::min(bpp, int64_t(k));  // the first of this block; the lowest over the blocks counts
-          return;
-        }
-        const int32_t i = pairs_[k].i, j = pairs_[k].j;
-        if (shared[i]) {
-          live[2 * k] = st == kOpen;
-          if (st == kOpen) hp[2 * k] = hi;
-        } else if (st == kOpen) {
-          add(i, hi);
-        }
-        if (shared[j]) {
-          live[2 * k + 1] = st == kOpen;
-          if (st == kOpen) hp[2 * k + 1] = hj;
-        } else if (st == kOpen) {
-          add(j, hj);
-        }
+      const int64_t bad = pair_range(
+          kcut_[t], kcut_[t + 1], ev,
+          [&](std::size_t k, const Half& hi, const Half& hj) {
+            const int32_t i = pairs_[k].i, j = pairs_[k].j;
+            if (shared[i]) {
+              live[2 * k] = 1;
+              hp[2 * k] = hi;
+            } else {
+              add(i, hi);
+            }
+            if (shared[j]) {
+              live[2 * k + 1] = 1;
+              hp[2 * k + 1] = hj;
+            } else {
+              add(j, hj);
+            }
+          },
+          [&](std::size_t k) {
+            if (shared[pairs_[k].i]) live[2 * k] = 0;
+            if (shared[pairs_[k].j]) live[2 * k + 1] = 0;
+          });
+      if (bad != kNone) {
+        bpp = std::min(bpp, bad);  // the first of this block; the lowest over the blocks counts
+        return;
       }
+      Half hi;
       for (int32_t q = woff_[t]; q < woff_[t + 1]; ++q) {
         const std::size_t k = std::size_t(wsplit_[q]);
         const int st = wall(k, ev, hi);

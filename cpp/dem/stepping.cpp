@@ -53,8 +53,10 @@ void kick_update(std::size_t i0, std::size_t i1, double hh, double gx, double gy
 }
 }  // namespace
 
-void System::kick_drift_all(int64_t step_index) {
-  // First half of velocity Verlet for every particle: v += h/2 a(x_n); x += h v.
+void System::kick_drift_all_spin_members(int64_t step_index) {
+  // First half of velocity Verlet for every particle: v += h/2 a(x_n); x += h v; and for the
+  // list members omega += h/2 T/I, in the same parallel region (other arrays: no barrier
+  // between them; one wake-up of the team per half step, not two).
   // Static partition over threads (deterministic); serial below 8192 particles, where a
   // parallel region costs more than it saves. Two passes per block, as free_flight: the
   // plane-crossing test from the old state (the same arithmetic as the update, rare hits
@@ -87,15 +89,18 @@ void System::kick_drift_all(int64_t step_index) {
                              p_.px.data(), p_.py.data(), p_.pz.data(), p_.vx.data(), p_.vy.data(),
                              p_.vz.data());
   };
+  const std::size_t nm = members_.size();
   double vmax2 = 0.0;
   if (nt == 1) {
     vmax2 = body(0, n, tbuf_[0]);
+    kick_spin_range(0, nm);
   } else {
 #pragma omp parallel num_threads(nt) reduction(max : vmax2)
     {
       const int t = omp_get_thread_num(), T = omp_get_num_threads();
       const std::size_t i0 = n * t / T, i1 = n * (t + 1) / T;
       vmax2 = std::max(vmax2, body(i0, i1, tbuf_[t]));
+      kick_spin_range(nm * t / T, nm * (t + 1) / T);
     }
   }
   disp_ += h * std::sqrt(vmax2);
@@ -136,12 +141,14 @@ void System::kick_members_and_all(bool all) {
   if (all) {
     const std::size_t n = p_.size();
     const int nt = n > 8192 ? omp_get_max_threads() : 1;
+    const std::size_t nm = members_.size();
 #pragma omp parallel num_threads(nt) if (nt > 1)
     {
       const int t = omp_get_thread_num(), T = omp_get_num_threads();
       kick_update(n * t / T, n * (t + 1) / T, hh, g_.x, g_.y, g_.z, p_.invm.data(), p_.ex.data(),
                   p_.ey.data(), p_.ez.data(), p_.ax.data(), p_.ay.data(), p_.az.data(),
                   p_.vx.data(), p_.vy.data(), p_.vz.data());
+      kick_spin_range(nm * t / T, nm * (t + 1) / T);  // the members' spin in the same region
     }
   } else {
     for (const int32_t i : members_) {
@@ -150,15 +157,25 @@ void System::kick_members_and_all(bool all) {
       p_.vy[i] += hh * (g_.y + p_.ey[i] * im + p_.ay[i]);
       p_.vz[i] += hh * (g_.z + p_.ez[i] * im + p_.az[i]);
     }
+    kick_spin_members();
   }
-  kick_spin_members();
 }
 
 void System::kick_spin_members() {
-  // omega += h/2 T/I for the list members (the others carry no torque); lane-wise, static
-  // partition over threads for a dense list.
-  const double hh = 0.5 * h_;
+  // omega += h/2 T/I for the list members (the others carry no torque); static partition
+  // over threads for a dense list.
   const std::size_t nm = members_.size();
+  const int nt = nm > 8192 ? omp_get_max_threads() : 1;
+#pragma omp parallel num_threads(nt) if (nt > 1)
+  {
+    const int t = omp_get_thread_num(), T = omp_get_num_threads();
+    kick_spin_range(nm * t / T, nm * (t + 1) / T);
+  }
+}
+
+void System::kick_spin_range(std::size_t m0, std::size_t m1) {
+  // (lane-wise: the members' angular velocities, scattered)
+  const double hh = 0.5 * h_;
   const int32_t* __restrict mem = members_.data();
   double* __restrict wx = p_.wx.data();
   double* __restrict wy = p_.wy.data();
@@ -166,9 +183,7 @@ void System::kick_spin_members() {
   const double* __restrict bx = p_.bx.data();
   const double* __restrict by = p_.by.data();
   const double* __restrict bz = p_.bz.data();
-  const int nt = nm > 8192 ? omp_get_max_threads() : 1;
-#pragma omp parallel for num_threads(nt) schedule(static) if (nt > 1)
-  for (std::size_t m = 0; m < nm; ++m) {
+  for (std::size_t m = m0; m < m1; ++m) {
     const int32_t i = mem[m];
     wx[i] += hh * bx[i]; wy[i] += hh * by[i]; wz[i] += hh * bz[i];
   }
@@ -182,8 +197,7 @@ void System::interval_global(int64_t n) {
   else if (!hist_inline_) load_history();
   for (int64_t s = 0; s < n; ++s) {
     const int64_t idx = step_ + s;
-    kick_drift_all(idx);
-    kick_spin_members();
+    kick_drift_all_spin_members(idx);
     if (2.0 * disp_ > skin_) rebuild_verlet();
     compute_forces<L>(idx);
     kick_members_and_all(true);

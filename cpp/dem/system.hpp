@@ -201,7 +201,8 @@ class System {
   void build_incidence();
   void split_pass(int nt);
   void kick_spin_members();
-  void kick_drift_all(int64_t step_index);
+  void kick_spin_range(std::size_t m0, std::size_t m1);  // members_[m0, m1)
+  void kick_drift_all_spin_members(int64_t step_index);
   void kick_drift_members(int64_t step_index);
   void kick_members_and_all(bool all);
   void free_flight(int64_t n);

@@ -8,6 +8,8 @@
 #pragma once
 #include <cmath>
 
+#include "common/blend.hpp"
+
 namespace powderstream::dem {
 
 struct Vec3 {
@@ -28,5 +30,9 @@ inline Vec3 cross(Vec3 a, Vec3 b) {
 }
 inline double norm2(Vec3 a) { return dot(a, a); }
 inline double norm(Vec3 a) { return std::sqrt(dot(a, a)); }
+// c ? a : b component by component, without a branch (blend)
+inline Vec3 select(bool c, Vec3 a, Vec3 b) {
+  return {blend(c, a.x, b.x), blend(c, a.y, b.y), blend(c, a.z, b.z)};
+}
 
 }  // namespace powderstream::dem
