@@ -3,6 +3,8 @@
 // coefficient of restitution.
 #include "dem/contact_laws.hpp"
 
+#include <map>
+#include <mutex>
 #include <stdexcept>
 #include <string>
 
@@ -54,10 +56,28 @@ double hertz_restitution_for_damping(double gamma) {
   throw std::runtime_error("hertz_restitution_for_damping: impact did not end");
 }
 
+namespace {
+double calibrate_damping(double e);  // the root finding below
+}  // namespace
+
 double hertz_damping_for_restitution(double e) {
   if (!(e > 0.0 && e <= 1.0))
     throw std::invalid_argument("restitution must be in (0, 1]");
   if (e == 1.0) return 0.0;
+  // A pure function of e that costs ~10 integrated impacts (~0.1 s): computed once per value
+  // per process (every material pair of every system asks for it; the walls' pairs share e)
+  static std::mutex lock;
+  static std::map<double, double> known;
+  std::lock_guard<std::mutex> guard(lock);
+  const auto it = known.find(e);
+  if (it != known.end()) return it->second;
+  const double g = calibrate_damping(e);
+  known.emplace(e, g);
+  return g;
+}
+
+namespace {
+double calibrate_damping(double e) {
   // e(gamma) decreases monotonically from 1 at gamma = 0: bracket, then the Illinois
   // (modified regula falsi) iteration on f(gamma) = e(gamma) - e, which keeps the bracket
   // and converges superlinearly (~8 impact integrations instead of ~40 for bisection).
@@ -87,5 +107,6 @@ double hertz_damping_for_restitution(double e) {
   }
   return x;
 }
+}  // namespace
 
 }  // namespace powderstream::dem

@@ -84,31 +84,32 @@ void System::compute_forces(int64_t step_index) {
   // (the list entries are 48-byte structures, whose fields GCC does not load as strided
   // vectors: what the vectorised passes read of them is first copied into the batch's arrays)
   struct Batch {
-    int32_t touch[kBatch];  // per entry: the spheres touch (32-bit: a byte may alias anything)
     // per touching entry, in list order: its place in the batch, its particles, their
     // materials, its spring before the step (zero for a new contact) [N]; then from pass (b)
     // the overlap over the limit, the updated spring [N], what it adds to body i (ax, ay, az,
     // bx, by, bz) and to body j
     int32_t at[kBatch], ti[kBatch], tj[kBatch];
+    int32_t apart[kBatch];  // the places of the entries apart, in list order
+    int nt = 0, na = 0;     // the numbers touching and apart
     int32_t tab[kBatch];  // table_'s entry (32-bit: NEON has no 64-bit integer multiply)
     double fx[kBatch], fy[kBatch], fz[kBatch];
     int32_t bad[kBatch];
     double sx[kBatch], sy[kBatch], sz[kBatch];
     double hv[12][kBatch];
   };
-  // passes (a) and (b) over the entries [k0, k0 + nb); returns the number touching
+  // passes (a) and (b) over the entries [k0, k0 + nb)
   auto pair_batch = [&](std::size_t k0, int nb, Batch& B) __attribute__((always_inline)) {
     // (a) in one scalar pass over the entries, each read once: which touch, and the inputs
     // of those that do (the compaction would not vectorise without AVX-512's compress)
-    int nt = 0;
+    int nt = 0, na = 0;
     for (int q = 0; q < nb; ++q) {
       const PairEntry& e = pe[k0 + q];
       const int32_t i = e.i, j = e.j;
       const double dx = px[j] - px[i], dy = py[j] - py[i], dz = pz[j] - pz[i];
       const double rs = rad[i] + rad[j];
       const bool touch = dx * dx + dy * dy + dz * dz < rs * rs;
-      const Vec3 f = e.active ? e.s.f : Vec3{};  // a new contact's spring starts at zero
-      B.touch[q] = touch;
+      const Vec3 f = select(e.active, e.s.f, Vec3{});  // a new contact's spring starts at zero
+      B.apart[na] = q;
       B.at[nt] = q;
       B.ti[nt] = i;
       B.tj[nt] = j;
@@ -117,7 +118,10 @@ void System::compute_forces(int64_t step_index) {
       B.fy[nt] = f.y;
       B.fz[nt] = f.z;
       nt += touch;
+      na += !touch;
     }
+    B.nt = nt;
+    B.na = na;
     // (b) the contacts of the touching entries, vectorised by the compiler at -O3 (not with
     // omp simd: it turns the inlined aggregates into per-lane arrays in memory, which blocks it)
     for (int m = 0; m < nt; ++m) {
@@ -152,7 +156,6 @@ void System::compute_forces(int64_t step_index) {
       B.hv[10][m] = cj * tq.y;
       B.hv[11][m] = cj * tq.z;
     }
-    return nt;
   };
   // Pass (c) over the pairs [k0, k1), batch by batch in list order: an entry apart closes its
   // contact (apart(k)); a touching one over the overlap limit stops the pass and is returned;
@@ -164,16 +167,16 @@ void System::compute_forces(int64_t step_index) {
     for (std::size_t b0 = k0; b0 < k1; b0 += kBatch) {
       const int nb = int(std::min<std::size_t>(kBatch, k1 - b0));
       pair_batch(b0, nb, B);
-      int m = 0;
-      for (int q = 0; q < nb; ++q) {
-        const std::size_t k = b0 + std::size_t(q);
-        PairEntry& e = pairs_[k];
-        if (!B.touch[q]) {
-          if (e.active) { e.active = false; e.s = Spring{}; }
-          apart(k);
-          continue;
+      // the touching entries in list order, up to one over the overlap limit (the pass stops
+      // there: the entries from it on are left as they are)
+      int stop = nb;
+      for (int m = 0; m < B.nt; ++m) {
+        if (B.bad[m]) {
+          stop = B.at[m];
+          break;
         }
-        if (B.bad[m]) return int64_t(k);
+        const std::size_t k = b0 + std::size_t(B.at[m]);
+        PairEntry& e = pairs_[k];
         if (!e.active) {
           e.active = true;
           const Geometry g = geometry(e.i, e.j);
@@ -184,8 +187,16 @@ void System::compute_forces(int64_t step_index) {
         e.s.f = Vec3{B.sx[m], B.sy[m], B.sz[m]};
         open(k, Half{B.hv[0][m], B.hv[1][m], B.hv[2][m], B.hv[3][m], B.hv[4][m], B.hv[5][m]},
              Half{B.hv[6][m], B.hv[7][m], B.hv[8][m], B.hv[9][m], B.hv[10][m], B.hv[11][m]});
-        ++m;
       }
+      // then the entries apart before the stop: a contact that opened closes (they add nothing,
+      // so their order does not matter; two lists, not one test per entry that would mispredict)
+      for (int a = 0; a < B.na && B.apart[a] < stop; ++a) {
+        const std::size_t k = b0 + std::size_t(B.apart[a]);
+        PairEntry& e = pairs_[k];
+        if (e.active) { e.active = false; e.s = Spring{}; }
+        apart(k);
+      }
+      if (stop < nb) return int64_t(b0) + stop;
     }
     return kNone;
   };
