@@ -181,8 +181,11 @@ def worker(args) -> None:
                       "threads": args.threads, "rebuilds": st_["rebuilds"], "end": str(out)}))
 
 
-def ours(state: Path, steps: int, threads: int, tag: str, python: str | None) -> dict:
+def ours(state: Path, steps: int, threads: int, tag: str, python: str | None, spin: int = 0) -> dict:
     env = dict(os.environ)
+    if spin:  # the user's bounded spin instead of the package's passive wait
+        env.pop("OMP_WAIT_POLICY", None)
+        env["GOMP_SPINCOUNT"] = str(spin)
     cmd = [python or sys.executable, str(Path(__file__).resolve()), "--worker", "--state", str(state),
            "--steps", str(steps), "--threads", str(threads), "--tag", tag]
     out = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=1800, cwd=HERE)
@@ -276,6 +279,8 @@ def main() -> None:
     ap.add_argument("--rounds", type=int, default=3,
                     help="rounds of every run, interleaved (ours, baseline, LAMMPS on 1 thread, then on 2); "
                          "each run's best round counts (a shared machine only ever slows a run down)")
+    ap.add_argument("--spin", type=int, default=0,
+                    help="also time our build on 2 threads with GOMP_SPINCOUNT=SPIN (run ours_spin_2)")
     ap.add_argument("--worker", action="store_true", help=argparse.SUPPRESS)
     ap.add_argument("--state", default=None, help=argparse.SUPPRESS)
     ap.add_argument("--threads", type=int, default=1, help=argparse.SUPPRESS)
@@ -304,6 +309,9 @@ def main() -> None:
             for tag, pp in runs:
                 rounds.setdefault(f"{tag}_{th}", []).append(ours(state, args.steps, th, tag, pp))
                 print(rnd, tag, th, rounds[f"{tag}_{th}"][-1], flush=True)
+            if th == 2 and args.spin:
+                rounds.setdefault("ours_spin_2", []).append(ours(state, args.steps, th, "spin", None, args.spin))
+                print(rnd, "ours spin", th, rounds["ours_spin_2"][-1], flush=True)
             if not args.no_lammps:
                 rounds.setdefault(f"lammps_{th}", []).append(lammps(data, args.steps, th, e_deck, b["L"]))
                 print(rnd, "lammps", th, rounds[f"lammps_{th}"][-1], flush=True)
@@ -326,7 +334,8 @@ def main() -> None:
     ratios = {}
     for a, bb in [("ours_1", "lammps_1"), ("ours_2", "lammps_2"), ("ours_2", "ours_1"),
                   ("lammps_2", "lammps_1"), ("ours_1", "baseline_1"), ("ours_2", "baseline_2"),
-                  ("baseline_2", "baseline_1"), ("baseline_1", "lammps_1")]:
+                  ("baseline_2", "baseline_1"), ("baseline_1", "lammps_1"), ("ours_spin_2", "ours_1"),
+                  ("ours_spin_2", "ours_2")]:
         if rate(a) and rate(bb):
             ratios[f"{a}/{bb}"] = rate(a) / rate(bb)
     cpu_ratios = {}
@@ -335,7 +344,7 @@ def main() -> None:
             cpu_ratios[f"{a}/{bb}"] = cpu_rate(a) / cpu_rate(bb)
     res["cpu_ratios"] = cpu_ratios
     agree = {}
-    for a, bb in [("ours_1", "lammps_1"), ("ours_2", "lammps_2"), ("ours_2", "ours_1")]:
+    for a, bb in [("ours_1", "lammps_1"), ("ours_2", "lammps_2"), ("ours_2", "ours_1"), ("ours_spin_2", "ours_1")]:
         ea, eb = (res.get(a) or {}).get("end_state"), (res.get(bb) or {}).get("end_state")
         if ea and eb:
             agree[f"{a} vs {bb}"] = {q: ea[q] / eb[q] - 1.0 for q in ("kinetic_energy_J", "mean_overlap_m",
