@@ -5,7 +5,7 @@ forces, the pressure right-hand side, the velocity correction and the pressure s
 operator passes, vector passes and V-cycle), in GB/s against the one-core STREAM bandwidth and
 as ratios between builds, all measured in one run.
 
-Builds, each compiled here from its sources with ``-O3 -ffp-contract=off -fopenmp`` (the
+Builds, each compiled here from its sources with ``-O3 -ffp-contract=off -fno-trapping-math -fopenmp`` (the
 product's flags, kernels_simd.cpp driving the solver's own flow.cpp and poisson.cpp):
   new/avx2      this tree, ``-march=x86-64-v3`` (AVX2 + FMA: the avx2 path of the product)
   new/baseline  this tree, ``-march=x86-64`` (SSE2: the baseline path)
@@ -51,6 +51,8 @@ import numpy as np
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parents[1]
 DRIVER = HERE / "kernels_simd.cpp"
+# the product's arithmetic flags (CMakeLists.txt: POWDERSTREAM_CXX_FLAGS less the warnings)
+PRODUCT_FLAGS = ["-O3", "-ffp-contract=off", "-fno-trapping-math"]
 MARCH = {"baseline": "-march=x86-64", "avx2": "-march=x86-64-v3", "avx512": "-march=x86-64-v4"}
 BYTES = {"momentum": None, "face_forces": 25, "rhs": 33, "correct": 33}
 
@@ -83,13 +85,13 @@ def sources(base: str, cache: Path) -> dict[str, Path]:
 
 def build(src: Path, isa: str, cache: Path) -> Path:
     files = [DRIVER, src / "cpp/cfd/flow.cpp", src / "cpp/cfd/poisson.cpp"]
-    h = hashlib.sha256(MARCH[isa].encode())
+    h = hashlib.sha256((MARCH[isa] + " ".join(PRODUCT_FLAGS)).encode())
     for f in files + sorted((src / "cpp/cfd").glob("*.hpp")) + sorted((src / "cpp/common").glob("*.hpp")):
         h.update(f.read_bytes())
     exe = cache / f"kernels-{h.hexdigest()[:16]}"
     if not exe.exists():
         print(f"compiling {src} {isa} ...", flush=True)
-        sh(["g++", "-std=c++20", "-O3", "-ffp-contract=off", MARCH[isa], "-fopenmp", f"-I{src / 'cpp'}",
+        sh(["g++", "-std=c++20", *PRODUCT_FLAGS, MARCH[isa], "-fopenmp", f"-I{src / 'cpp'}",
             *map(str, files), "-o", str(exe)])
     return exe
 
@@ -163,7 +165,7 @@ def write_md(rec: dict, path: Path) -> None:
          "Builds: `new` = this tree, `old` = commit " + rec["base"]
          + (" (before the kernels were made to vectorise at 256 bits)" if rec["base"].startswith("d03c92e") else "")
          + "; `avx2` = `-march=x86-64-v3`, `baseline` = `-march=x86-64` (SSE2), `avx512` = `-march=x86-64-v4`, all `-O3 "
-         "-ffp-contract=off -fopenmp` (the product's arithmetic). One thread, CPU time of the thread per PISO step "
+         "-ffp-contract=off -fno-trapping-math -fopenmp` (the product's arithmetic). One thread, CPU time of the thread per PISO step "
          "(3 momentum sweeps, 2 right-hand sides and pressure solves, 3 corrections), best over sittings and rounds. "
          "Byte model (STREAM's count, no write-allocate): momentum sweep 48 B per solved face (u, the two transport "
          "components, u^n/dt + f, 1/a_P read, U~ written) + 16 B per copied face; face forces 25 B per face; rhs 33 B "
