@@ -1,6 +1,6 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
 """The per-instruction-set builds of the core: every path this CPU runs gives the same bits on a
-short coupled run, the baseline modules carry no AVX instruction (and the avx2 ones no AVX-512),
+short coupled run and on a dense DEM bed, the baseline modules carry no AVX instruction (and the avx2 ones no AVX-512),
 a bad POWDERSTREAM_SIMD is a clear error, and the OpenMP wait policy defaults to PASSIVE unless
 the user set one. Each check runs in a subprocess: a process imports one path only."""
 
@@ -70,6 +70,44 @@ def test_every_path_gives_the_same_bits(tmp_path):
         results[p] = json.loads(r.stdout.strip().splitlines()[-1])
         assert results[p]["path"] == p
     assert results[paths[0]]["n"] > 0  # particles were in flight: the DEM and the coupling ran
+    hashes = {p: v["hash"] for p, v in results.items()}
+    assert len(set(hashes.values())) == 1, hashes
+    if len(paths) == 1:
+        pytest.skip(f"this CPU runs one path only ({paths[0]}): nothing to compare it with")
+
+
+# A dense bed (tests/dem/test_threads.py: ~4 contacts per particle, Hertz-Mindlin with friction
+# and damping, contacts opening and closing) on one thread: the contact pass's vectorised lanes
+# on each path; prints the SHA-256 of the end state and the contact counts.
+_BED = r"""
+import hashlib, json, sys
+import numpy as np
+sys.path.insert(0, sys.argv[1])
+from powderstream import _core
+from tests.dem.test_threads import run
+
+s, out = run(1, steps=300)
+h = hashlib.sha256()
+for k in ("x", "v", "w", "coll", "wall", "energy"):
+    h.update(np.ascontiguousarray(out[k]).tobytes())
+print(json.dumps({"path": _core.simd_path(), "hash": h.hexdigest(), "collisions": int(len(out["coll"])),
+                  "open": int(s.stats()["contacts_pp"])}))
+"""
+
+
+def test_dense_bed_same_bits_on_every_path():
+    """The DEM's batched contact pass (the contact law vectorised over the touching pairs, written
+    with selects) on a contact-rich bed: the same bits on every path the CPU runs."""
+    paths = _usable()
+    root = Path(__file__).resolve().parents[1]
+    results = {}
+    for p in paths:
+        r = _python(_BED.replace("sys.argv[1]", repr(str(root))), env={"POWDERSTREAM_SIMD": p})
+        assert r.returncode == 0, r.stderr[-3000:]
+        results[p] = json.loads(r.stdout.strip().splitlines()[-1])
+        assert results[p]["path"] == p
+    first = results[paths[0]]
+    assert first["collisions"] > 100 and first["open"] > 100  # contacts opened during the run
     hashes = {p: v["hash"] for p, v in results.items()}
     assert len(set(hashes.values())) == 1, hashes
     if len(paths) == 1:
