@@ -188,7 +188,7 @@ void System::compute_forces(int64_t step_index) {
         open(k, Half{B.hv[0][m], B.hv[1][m], B.hv[2][m], B.hv[3][m], B.hv[4][m], B.hv[5][m]},
              Half{B.hv[6][m], B.hv[7][m], B.hv[8][m], B.hv[9][m], B.hv[10][m], B.hv[11][m]});
       }
-      // then the entries apart before the stop: a contact that opened closes (they add nothing,
+      // then the entries apart before the stop: an open contact closes (they add nothing,
       // so their order does not matter; two lists, not one test per entry that would mispredict)
       for (int a = 0; a < B.na && B.apart[a] < stop; ++a) {
         const std::size_t k = b0 + std::size_t(B.apart[a]);
