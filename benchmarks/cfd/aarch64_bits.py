@@ -1,6 +1,6 @@
 #!/usr/bin/env python
 # SPDX-License-Identifier: GPL-3.0-or-later
-"""The gas solver on ARM: the same bits as on x86-64?
+"""The gas solver, the exchange and the DEM on ARM: the same bits as on x86-64?
 
 No ARM machine is at hand, so the gas solver's driver (``kernels_simd.cpp``: the product's
 ``flow.cpp`` and ``poisson.cpp``) is cross-compiled for aarch64 (``aarch64-linux-gnu-g++
@@ -13,8 +13,10 @@ cavity of 48^3 cells (above the threading threshold) and the default nozzle's ga
 cells, solid body, free sides; the state of ``kernels_simd.py``). The coupling's exchange and
 deposit (``benchmarks/coupling/exchange_phases.cpp check``, with the coupling module's flags:
 Stokes and Schiller-Naumann drag, the latter through the C library's ``pow``) run the same way on
-20,000 particles in a stream and a random layout. Equal hashes = the same bits. The DEM sources
-(no stand-alone driver) are compiled for aarch64 with the same flags, to show they build.
+20,000 particles in a stream and a random layout. The DEM (``benchmarks/dem/dense_bed_bits.cpp``
+with the product's ``cpp/dem`` sources and the DEM module's flags) runs a dense bed of 9261 spheres,
+Hertz-Mindlin with friction and damping, 300 steps in the global mode. Equal hashes = the same
+bits.
 
     apt-get install g++-aarch64-linux-gnu qemu-user    # Debian
     .venv/bin/python benchmarks/cfd/aarch64_bits.py [--record benchmarks/cfd/results/aarch64_bits.md]
@@ -47,6 +49,8 @@ QEMU = ["qemu-aarch64", "-L", "/usr/aarch64-linux-gnu"]
 
 EXCHANGE = ROOT / "benchmarks/coupling/exchange_phases.cpp"
 COUPLING_FLAGS = ["-DNDEBUG", "-fno-math-errno"]  # the coupling module's additions (CMakeLists.txt)
+BED = ROOT / "benchmarks/dem/dense_bed_bits.cpp"
+DEM_FLAGS = ["-fno-math-errno"]  # the DEM module's addition (CMakeLists.txt)
 
 
 def build(compiler: str, march: str, out: Path) -> Path:
@@ -57,6 +61,12 @@ def build(compiler: str, march: str, out: Path) -> Path:
 
 def build_exchange(compiler: str, march: str, out: Path) -> Path:
     sh([compiler, *FLAGS, *COUPLING_FLAGS, march, f"-I{ROOT / 'cpp'}", str(EXCHANGE), "-o", str(out)])
+    return out
+
+
+def build_dem(compiler: str, march: str, out: Path) -> Path:
+    sources = [BED, *sorted((ROOT / "cpp" / "dem").glob("*.cpp"))]
+    sh([compiler, *FLAGS, *DEM_FLAGS, march, f"-I{ROOT / 'cpp'}", *map(str, sources), "-o", str(out)])
     return out
 
 
@@ -86,16 +96,14 @@ def main() -> None:
     exe["aarch64 (NEON, qemu)"] = build(CROSS, "-march=armv8-a", a.work / "bits-aarch64")
     exx = {p: build_exchange("g++", X86[p], a.work / f"bits-exchange-x86-{p}") for p in paths}
     exx["aarch64 (NEON, qemu)"] = build_exchange(CROSS, "-march=armv8-a", a.work / "bits-exchange-aarch64")
-    # the DEM builds for aarch64 too (object files only: no ARM Python here)
-    others = sorted(str(f) for f in (ROOT / "cpp" / "dem").glob("*.cpp"))
-    objdir = Path(tempfile.mkdtemp(prefix="aarch64_objs_"))
-    for f in others:
-        sh([CROSS, *FLAGS, "-march=armv8-a", f"-I{ROOT / 'cpp'}", "-c", f, "-o", str(objdir / (Path(f).stem + ".o"))])
+    exd = {p: build_dem("g++", X86[p], a.work / f"bits-dem-x86-{p}") for p in paths}
+    exd["aarch64 (NEON, qemu)"] = build_dem(CROSS, "-march=armv8-a", a.work / "bits-dem-aarch64")
     state = nozzle_state(a.work, 20)
     cases = {"gas: cavity 48^3": (exe, ["cavity", "48", str(a.steps), "1"]),
              "gas: default nozzle": (exe, ["nozzle", str(state), str(a.steps), "1"]),
              "exchange: stream": (exx, ["20000", "stream", "check"]),
-             "exchange: random": (exx, ["20000", "random", "check"])}
+             "exchange: random": (exx, ["20000", "random", "check"]),
+             "DEM: dense bed": (exd, ["21", "300"])}
     rows = []
     for cname, (builds, args) in cases.items():
         for name, path in builds.items():
@@ -107,12 +115,14 @@ def main() -> None:
                 print(json.dumps(r), flush=True)
     same = {c: len({r["hash"] for r in rows if r["case"] == c}) == 1 for c in cases}
     cmd = "python " + " ".join([str(Path(sys.argv[0]))] + sys.argv[1:])
-    lines = ["# The gas solver on aarch64 (NEON) against x86-64: the same bits?", "", "```", cmd, "```", "",
+    lines = ["# The gas solver, the exchange and the DEM on aarch64 (NEON) against x86-64: the same bits?", "",
+             "```", cmd, "```", "",
              f"Host: {info['cpu']}; SIMD flags {' '.join(info['simd_flags'])}; {info['cores']} cores; "
              f"{info['compiler']}; cross compiler: {sh([CROSS, '--version']).splitlines()[0]}; "
              f"{sh([QEMU[0], '--version']).splitlines()[0]}. Load (`uptime`) before: {info['uptime']}.",
              f"Flags of every build: `{' '.join(FLAGS)}` and the path's `-march` (the exchange also "
-             f"`{' '.join(COUPLING_FLAGS)}`). Gas: {a.steps} steps after the driver's 2 warm-up steps. "
+             f"`{' '.join(COUPLING_FLAGS)}`, the DEM `{' '.join(DEM_FLAGS)}`). Gas: {a.steps} steps after the "
+             "driver's 2 warm-up steps. "
              "The aarch64 wall times are qemu's emulation, not an ARM machine's.", "",
              "| case | build | threads | cells / particles | hash of the results | wall [s] |",
              "|---|---|---|---|---|---|"]
@@ -120,8 +130,7 @@ def main() -> None:
         lines.append(f"| {r['case']} | {r['build']} | {r['threads']} | {r['size']} | `{r['hash']}` | "
                      f"{r['wall_s']:.1f} |")
     lines += ["", "Same bits on every build and thread count: "
-              + ", ".join(f"{c}: {'yes' if s else 'NO'}" for c, s in same.items()) + ".",
-              f"The DEM sources compile for aarch64 ({len(others)} files, the same flags)."]
+              + ", ".join(f"{c}: {'yes' if s else 'NO'}" for c, s in same.items()) + "."]
     text = "\n".join(lines) + "\n"
     print(text)
     if a.record:
