@@ -61,11 +61,10 @@ void System::compute_forces(int64_t step_index) {
   const PairTable* __restrict table = table_.data();
   const double max_overlap = max_overlap_, shear_ratio = shear_ratio_;
   const int32_t nm_i = int32_t(nm);
-  // the geometry of pair (i, j): separation, overlap, unit normal from i to j, lever arms [m]
-  // and the velocity difference (the batch and the new-contact event compute the same numbers)
+  // the geometry of pair (i, j): overlap, unit normal from i to j, lever arms [m] and the
+  // velocity difference (the batch and the new-contact event compute the same numbers)
   struct Geometry {
-    Vec3 d;
-    double rs, d2, dist, delta;
+    double delta;
     Vec3 n;
     double ai, aj;
     Vec3 dv;
@@ -77,8 +76,8 @@ void System::compute_forces(int64_t step_index) {
     const double d2 = norm2(d);
     const double dist = std::sqrt(d2);
     const double delta = rs - dist;
-    return Geometry{d, rs, d2, dist, delta, (1.0 / dist) * d, rad[i] - 0.5 * delta,
-                    rad[j] - 0.5 * delta, Vec3{vx[i] - vx[j], vy[i] - vy[j], vz[i] - vz[j]}};
+    return Geometry{delta, (1.0 / dist) * d, rad[i] - 0.5 * delta, rad[j] - 0.5 * delta,
+                    Vec3{vx[i] - vx[j], vy[i] - vy[j], vz[i] - vz[j]}};
   };
   constexpr int kBatch = 128;
   // (the list entries are 48-byte structures, whose fields GCC does not load as strided
