@@ -28,7 +28,16 @@ class CellGrid {
  public:
   void build(const double* x, const double* y, const double* z, std::size_t n, double cell);
   template <class F>
-  void for_each_pair(F&& f) const;
+  void for_each_pair(F&& f) const { for_each_pair(f, 0, ckey_.size()); }
+  // the pairs that for_each_pair finds from the cells [c0, c1) of the key order (the pair's
+  // first particle in one of them, the other in the same or a later cell)
+  template <class F>
+  void for_each_pair(F&& f, std::size_t c0, std::size_t c1) const;
+  // the first cell whose particles come at or after the k-th in cell order (a split of the
+  // cells into ranges of about equal particle counts)
+  std::size_t cell_at(int32_t k) const {
+    return std::size_t(std::lower_bound(cstart_.begin(), cstart_.end() - 1, k) - cstart_.begin());
+  }
   template <class F>
   void visit(Vec3 lo, Vec3 hi, F&& f) const;
   double cell() const { return cell_; }
@@ -79,15 +88,22 @@ class Sweep {
 };
 
 template <class F>
-void CellGrid::for_each_pair(F&& f) const {
+void CellGrid::for_each_pair(F&& f, std::size_t c0, std::size_t c1) const {
   const std::size_t nc = ckey_.size();
+  if (c0 >= c1) return;
   // key offsets of the rows searched from a cell: same row, (dy, dz) = (1, 0), (-1, 1),
   // (0, 1), (1, 1); each row searched over ix - 1 .. ix + 1. Together with "later cells only"
   // in the same row these are the 13 half-stencil neighbours.
   const int64_t layer = nx_ * ny_;
   const int64_t offs[5] = {0, nx_, layer - nx_, layer, layer + nx_};
-  std::size_t ptr[5] = {0, 0, 0, 0, 0};
-  for (std::size_t c = 0; c < nc; ++c) {
+  std::size_t ptr[5];  // per row: the first cell at or after the row's start (monotone in c)
+  for (int r = 0; r < 5; ++r) {
+    const int64_t lo = int64_t(ckey_[c0]) + offs[r] - (r == 0 ? -1 : 1);
+    ptr[r] = std::size_t(std::lower_bound(ckey_.begin(), ckey_.end(), lo,
+                                          [](uint64_t a, int64_t b) { return int64_t(a) < b; }) -
+                         ckey_.begin());
+  }
+  for (std::size_t c = c0; c < c1; ++c) {
     const int64_t k = int64_t(ckey_[c]);
     const int32_t c0 = cstart_[c], c1 = cstart_[c + 1];
     for (int32_t a = c0; a < c1; ++a)  // pairs inside the cell

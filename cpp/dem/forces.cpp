@@ -12,8 +12,20 @@
 namespace powderstream::dem {
 
 
+void System::forces_prepare(int nt) {
+  // what the pass on nt threads reads and writes besides the system: the thread events, the
+  // incidence of the records, the split into blocks and the record arrays
+  if (int(tev_.size()) < nt) tev_.resize(nt);
+  if (nt == 1) return;
+  if (!inc_valid_) build_incidence();
+  if (split_threads_ != nt) split_pass(nt);
+  const std::size_t np = pairs_.size(), nw = wpairs_.size();
+  if (half_.size() < 2 * np + nw) half_.resize(2 * np + nw);
+  if (live_.size() < 2 * np + nw) live_.resize(2 * np + nw);
+}
+
 template <LawKind L>
-void System::compute_forces(int64_t step_index) {
+void System::compute_forces(int64_t step_index, const TeamPass* team) {
   // Contact forces at the positions after the drift of step `step_index`, i.e. at
   // t = (step_index + 1) h. Each listed contact updates its spring and gives what it adds to
   // each of its bodies (a Half per side). On one thread they are added at once, in list order
@@ -26,14 +38,16 @@ void System::compute_forces(int64_t step_index) {
   // sum order is fixed by the lists alone, so every thread count gives the same bits - with
   // the project's -ffp-contract=off; a contracting build may fuse the one-thread pass's
   // product and sum (a multiply-add) and differ by round-off. New-contact events and the
-  // counters are appended afterwards in list order.
+  // counters are appended afterwards in list order (forces_finish).
+  // With `team`, every thread of a running team calls this (interval_global's team steps,
+  // after forces_prepare): each runs its block and its share of stage (2), with the team's
+  // barrier between; the caller finishes the pass.
   const double h = h_;
   const double t = double(step_index + 1) * h_;
   const std::size_t nm = mats_.size();
   const std::size_t np = pairs_.size(), nw = wpairs_.size();
-  const int nt = np + nw > 4096 ? omp_get_max_threads() : 1;
-  if (int(tev_.size()) < nt) tev_.resize(nt);
-  constexpr int64_t kNone = std::numeric_limits<int64_t>::max();
+  const int nt = team ? team->threads : force_threads();
+  if (!team) forces_prepare(nt);
   int64_t bad_pp = kNone, bad_pw = kNone;  // first pair / wall entry over the overlap limit
   enum : int { kOpen = 0, kApart = 1, kBad = 2 };
 
@@ -268,10 +282,6 @@ void System::compute_forces(int64_t step_index) {
       if (st == kOpen) add(wpairs_[k].i, hi);
     }
   } else {
-    if (!inc_valid_) build_incidence();
-    if (split_threads_ != nt) split_pass(nt);
-    if (half_.size() < 2 * np + nw) half_.resize(2 * np + nw);
-    if (live_.size() < 2 * np + nw) live_.resize(2 * np + nw);
     Half* __restrict hp = half_.data();
     uint8_t* __restrict live = live_.data();  // record written (contact open); apart: skipped
     const uint8_t* __restrict shared = is_shared_.data();
@@ -346,17 +356,28 @@ void System::compute_forces(int64_t step_index) {
       }
     };
     const std::size_t ns = shared_.size();
+    // thread th of nt: its block, then (after the barrier) its share of the shared members
+    auto thread_part = [&](int th, auto&& barrier, int64_t& bpp, int64_t& bpw) {
+      tev_[th].pp.clear();
+      tev_[th].pw.clear();
+      const double t0 = omp_get_wtime();
+      stage1(th, tev_[th], bpp, bpw);
+      block_time_[th] += omp_get_wtime() - t0;  // the balance of the next split (split_pass)
+      barrier();
+      stage2(ns * th / nt, ns * (th + 1) / nt);
+    };
+    if (team) {
+      thread_part(team->thread, [&] { team->barrier->wait(); }, team->bad_pp[team->thread],
+                  team->bad_pw[team->thread]);
+      return;
+    }
 #pragma omp parallel num_threads(nt) reduction(min : bad_pp, bad_pw)
     {
       const int th = omp_get_thread_num(), T = omp_get_num_threads();
       if (T == nt) {
-        tev_[th].pp.clear();
-        tev_[th].pw.clear();
-        const double t0 = omp_get_wtime();
-        stage1(th, tev_[th], bad_pp, bad_pw);
-        block_time_[th] += omp_get_wtime() - t0;  // the balance of the next split (split_pass)
+        thread_part(th, [] {
 #pragma omp barrier
-        stage2(ns * th / T, ns * (th + 1) / T);
+        }, bad_pp, bad_pw);
       } else if (th == 0) {  // fewer threads than asked for: the blocks one after the other
         for (int t = 0; t < nt; ++t) {
           tev_[t].pp.clear();
@@ -366,6 +387,12 @@ void System::compute_forces(int64_t step_index) {
         stage2(0, ns);
       }
     }
+  }
+  forces_finish(step_index, nt, bad_pp, bad_pw);
+}
+
+void System::forces_finish(int64_t step_index, int nt, int64_t bad_pp, int64_t bad_pw) {
+  if (nt > 1) {
     // a block's wall entries are those of its particles: the new wall contacts in list order
     std::vector<std::pair<int64_t, WallEvent>>& pw0 = tev_[0].pw;
     for (int t = 1; t < nt; ++t) pw0.insert(pw0.end(), tev_[t].pw.begin(), tev_[t].pw.end());
@@ -451,7 +478,7 @@ double System::contact_energy() const {
 
 // the kernels of every compiled law (used by the stepping, the scheduler and the look-ahead)
 #define POWDERSTREAM_INSTANTIATE(e, name, id)                                                   \
-  template void System::compute_forces<LawKind::e>(int64_t);                                  \
+  template void System::compute_forces<LawKind::e>(int64_t, const TeamPass*);                 \
   template double System::stored_energy_pair<LawKind::e>(int32_t, int32_t, const Spring&) const; \
   template double System::stored_energy_wall<LawKind::e>(int32_t, int32_t, const Spring&) const;
 POWDERSTREAM_CONTACT_LAWS(POWDERSTREAM_INSTANTIATE)

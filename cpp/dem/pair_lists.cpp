@@ -3,6 +3,8 @@
 // the listed pairs and its write-back to the id-keyed maps.
 #include "dem/system.hpp"
 
+#include <omp.h>
+
 #include <algorithm>
 #include <sstream>
 
@@ -177,13 +179,24 @@ void System::rebuild_verlet() {
   // Verlet list with cut-off r_i + r_j + skin: valid while every particle moved less than
   // skin/2 since the build (accumulated bound disp_ on the largest per-step displacement).
   const std::size_t n = p_.size();
-  sync_history();
+  // The open contacts go from the old lists to the new ones by particle index (through the
+  // renumbering) when the lists hold the history; otherwise the id-keyed maps hold it
+  // (load_history). The same springs either way; this one needs no hashing.
+  const bool carry = hist_inline_;
+  std::vector<OpenContact> open_pp, open_pw;
+  if (carry) {
+    for (const auto& e : pairs_)
+      if (e.active) open_pp.push_back({e.i, e.j, e.s});
+    for (const auto& e : wpairs_)
+      if (e.active) open_pw.push_back({e.i, e.w, e.s});
+  }
   hist_inline_ = false;
   inc_valid_ = false;
   pairs_.clear();
   wpairs_.clear();
   double rmax = 0;
   for (std::size_t i = 0; i < n; ++i) rmax = std::max(rmax, p_.rad[i]);
+  std::vector<int32_t> now;  // the new index of each old particle index (empty: the same)
   if (pp_contacts_) {
     grid_.build(p_.px.data(), p_.py.data(), p_.pz.data(), n, 2 * rmax + skin_);
     if (n >= kSortMin) {
@@ -191,18 +204,53 @@ void System::rebuild_verlet() {
       // in nearby memory, and a contiguous range of particles is a slab of space, which the
       // force pass on several threads needs (forces.cpp). The order depends only on the
       // positions, so the results stay the same on any thread count.
-      p_.permute(grid_.order());
+      const std::vector<int32_t>& order = grid_.order();
+      if (carry) {
+        now.resize(n);
+        for (std::size_t k = 0; k < n; ++k) now[order[k]] = int32_t(k);
+      }
+      p_.permute(order);
       grid_.renumbered();
       la_grid_ = false;
     }
-    grid_.for_each_pair([&](int32_t i, int32_t j) {
-      const Vec3 d{p_.px[j] - p_.px[i], p_.py[j] - p_.py[i], p_.pz[j] - p_.pz[i]};
-      const double c = p_.rad[i] + p_.rad[j] + skin_;
-      if (norm2(d) < c * c) pairs_.push_back({std::min(i, j), std::max(i, j), false, {}, 0});
-    });
-    std::sort(pairs_.begin(), pairs_.end(), [](const PairEntry& a, const PairEntry& b) {
+    auto listed = [&](std::vector<PairEntry>& out) {
+      return [&](int32_t i, int32_t j) {
+        const Vec3 d{p_.px[j] - p_.px[i], p_.py[j] - p_.py[i], p_.pz[j] - p_.pz[i]};
+        const double c = p_.rad[i] + p_.rad[j] + skin_;
+        if (norm2(d) < c * c) out.push_back({std::min(i, j), std::max(i, j), false, {}, 0});
+      };
+    };
+    auto by_pair = [](const PairEntry& a, const PairEntry& b) {
       return a.i != b.i ? a.i < b.i : a.j < b.j;
-    });
+    };
+    const int nt = n >= kSortMin ? particle_threads() : 1;
+    if (nt == 1) {
+      grid_.for_each_pair(listed(pairs_));
+      std::sort(pairs_.begin(), pairs_.end(), by_pair);
+    } else {
+      // renumbered: a pair's first particle lies in the cell the grid finds it from, so the
+      // pairs from consecutive ranges of cells have consecutive ranges of first particles; each
+      // thread lists and sorts those of its range, and the ranges joined are the sorted list
+      std::vector<std::vector<PairEntry>>& part = pair_parts_;  // (capacity kept)
+      if (int(part.size()) < nt) part.resize(nt);
+      std::vector<std::size_t> at(nt + 1, 0);
+#pragma omp parallel num_threads(nt)
+      {
+        const int t = omp_get_thread_num(), T = omp_get_num_threads();
+        const int32_t ni = int32_t(n);
+        part[t].clear();
+        grid_.for_each_pair(listed(part[t]), grid_.cell_at(int32_t(int64_t(ni) * t / T)),
+                            grid_.cell_at(int32_t(int64_t(ni) * (t + 1) / T)));
+        std::sort(part[t].begin(), part[t].end(), by_pair);
+#pragma omp barrier
+#pragma omp single
+        {
+          for (int q = 0; q < nt; ++q) at[q + 1] = at[q] + part[q].size();
+          pairs_.resize(at[nt]);
+        }
+        std::copy(part[t].begin(), part[t].end(), pairs_.begin() + std::ptrdiff_t(at[t]));
+      }
+    }
   }
   for (std::size_t w = 0; w < walls_.size(); ++w) {
     if (walls_[w].absorbing) continue;
@@ -214,10 +262,60 @@ void System::rebuild_verlet() {
     }
   }
   refresh_members();
-  load_history();
+  if (carry) carry_history(open_pp, open_pw, now);
+  else load_history();
   disp_ = 0.0;
   lists_valid_ = true;
   ++stats_.rebuilds;
+}
+
+void System::carry_history(const std::vector<OpenContact>& open_pp,
+                           const std::vector<OpenContact>& open_pw,
+                           const std::vector<int32_t>& now) {
+  // The new lists are sorted: pairs by (i, j), wall entries by (wall, i). Each open contact
+  // of the old lists is found by binary search in the run of its first particle (its wall)
+  // and keeps its spring; the keys are set for the maps (sync_history).
+  const std::size_t n = p_.size();
+  for (auto& e : pairs_) e.key = pp_key(p_.id[e.i], p_.id[e.j]);
+  for (auto& e : wpairs_) e.key = pw_key(p_.id[e.i], e.w);
+  std::vector<int32_t> run(n + 1, 0);  // pairs_[run[i] .. run[i+1]): those of first particle i
+  for (const auto& e : pairs_) ++run[e.i + 1];
+  for (std::size_t i = 0; i < n; ++i) run[i + 1] += run[i];
+  auto at = [&](int32_t i) { return now.empty() ? i : now[i]; };
+  std::ostringstream bad;
+  for (const OpenContact& c : open_pp) {
+    const int32_t a = std::min(at(c.i), at(c.b)), b = std::max(at(c.i), at(c.b));
+    const auto first = pairs_.begin() + run[a], last = pairs_.begin() + run[a + 1];
+    const auto it = std::lower_bound(first, last, b, [](const PairEntry& e, int32_t j) { return e.j < j; });
+    if (it != last && it->j == b) {
+      it->active = true;
+      it->s = c.s;
+      continue;
+    }
+    // missing: legitimate only for two bodies that separated in the drift just before the
+    // rebuild (the force pass would close the contact at once); see load_history
+    const Vec3 d{p_.px[b] - p_.px[a], p_.py[b] - p_.py[a], p_.pz[b] - p_.pz[a]};
+    if (norm(d) < p_.rad[a] + p_.rad[b]) bad << " particles " << p_.id[a] << "-" << p_.id[b];
+  }
+  std::vector<std::size_t> wrun(walls_.size() + 1, 0);  // wpairs_ of wall w: [wrun[w], wrun[w+1])
+  for (const auto& e : wpairs_) ++wrun[std::size_t(e.w) + 1];
+  for (std::size_t w = 0; w < walls_.size(); ++w) wrun[w + 1] += wrun[w];
+  for (const OpenContact& c : open_pw) {
+    const int32_t i = at(c.i), w = c.b;
+    const auto first = wpairs_.begin() + wrun[w], last = wpairs_.begin() + wrun[w + 1];
+    const auto it = std::lower_bound(first, last, i, [](const WallEntry& e, int32_t q) { return e.i < q; });
+    if (it != last && it->i == i) {
+      it->active = true;
+      it->s = c.s;
+      continue;
+    }
+    if (walls_[w].distance({p_.px[i], p_.py[i], p_.pz[i]}, nullptr) < p_.rad[i])
+      bad << " particle " << p_.id[i] << "-wall " << w;
+  }
+  if (!bad.str().empty())
+    throw SimulationError("internal error at step " + std::to_string(step_) +
+                          ": open contact(s) missing from the pair lists (" + bad.str() + ")");
+  hist_inline_ = true;
 }
 
 }  // namespace powderstream::dem

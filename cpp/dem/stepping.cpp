@@ -6,6 +6,7 @@
 
 #include <omp.h>
 
+#include <algorithm>
 #include <cmath>
 
 namespace powderstream::dem {
@@ -53,57 +54,66 @@ void kick_update(std::size_t i0, std::size_t i1, double hh, double gx, double gy
 }
 }  // namespace
 
-void System::kick_drift_all_spin_members(int64_t step_index) {
-  // First half of velocity Verlet for every particle: v += h/2 a(x_n); x += h v; and for the
-  // list members omega += h/2 T/I, in the same parallel region (other arrays: no barrier
-  // between them; one wake-up of the team per half step, not two).
-  // Static partition over threads (deterministic); serial below 8192 particles, where a
-  // parallel region costs more than it saves. Two passes per block, as free_flight: the
-  // plane-crossing test from the old state (the same arithmetic as the update, rare hits
-  // recorded from the exact path), then the branch-free update.
-  const std::size_t n = p_.size();
+double System::kick_drift_range(std::size_t i0, std::size_t i1, int64_t step_index,
+                                std::vector<Crossing>& buf) {
+  // The first half of velocity Verlet for the particles [i0, i1): v += h/2 a(x_n); x += h v;
+  // returns their largest |v|^2. Two passes, as free_flight: the plane-crossing test from the
+  // old state (the same arithmetic as the update, rare hits recorded from the exact path),
+  // then the branch-free update.
   const double h = h_, hh = 0.5 * h_;
   const double t0 = double(step_index) * h_;
-  const bool rec = !planes_.empty();
   const int32_t np = int32_t(planes_.size());
-  const int nt = n > 8192 ? omp_get_max_threads() : 1;
-  if (int(tbuf_.size()) < nt) tbuf_.resize(nt);
-  auto body = [&](std::size_t i0, std::size_t i1, std::vector<Crossing>& buf) {
-    if (rec) {
-      for (std::size_t i = i0; i < i1; ++i) {
-        const double im = p_.invm[i];
-        const double a0z = g_.z + p_.ez[i] * im + p_.az[i];
-        const double z1 = p_.pz[i] + h * (p_.vz[i] + hh * a0z);
-        const int32_t s = p_.slot[i];
-        if ((s < np && z1 >= planes_[s]) || (s > 0 && z1 < planes_[s - 1])) {
-          const Vec3 a0{g_.x + p_.ex[i] * im + p_.ax[i], g_.y + p_.ey[i] * im + p_.ay[i], a0z};
-          const int32_t sn = slot_of(z1, false);
-          record_crossings(buf, int32_t(i), s, sn, {p_.px[i], p_.py[i], p_.pz[i]},
-                           {p_.vx[i], p_.vy[i], p_.vz[i]}, a0, t0, h);
-          p_.slot[i] = sn;
-        }
+  if (np) {
+    for (std::size_t i = i0; i < i1; ++i) {
+      const double im = p_.invm[i];
+      const double a0z = g_.z + p_.ez[i] * im + p_.az[i];
+      const double z1 = p_.pz[i] + h * (p_.vz[i] + hh * a0z);
+      const int32_t s = p_.slot[i];
+      if ((s < np && z1 >= planes_[s]) || (s > 0 && z1 < planes_[s - 1])) {
+        const Vec3 a0{g_.x + p_.ex[i] * im + p_.ax[i], g_.y + p_.ey[i] * im + p_.ay[i], a0z};
+        const int32_t sn = slot_of(z1, false);
+        record_crossings(buf, int32_t(i), s, sn, {p_.px[i], p_.py[i], p_.pz[i]},
+                         {p_.vx[i], p_.vy[i], p_.vz[i]}, a0, t0, h);
+        p_.slot[i] = sn;
       }
     }
-    return kick_drift_update(i0, i1, h, g_.x, g_.y, g_.z, p_.invm.data(), p_.ex.data(),
-                             p_.ey.data(), p_.ez.data(), p_.ax.data(), p_.ay.data(), p_.az.data(),
-                             p_.px.data(), p_.py.data(), p_.pz.data(), p_.vx.data(), p_.vy.data(),
-                             p_.vz.data());
-  };
+  }
+  return kick_drift_update(i0, i1, h, g_.x, g_.y, g_.z, p_.invm.data(), p_.ex.data(),
+                           p_.ey.data(), p_.ez.data(), p_.ax.data(), p_.ay.data(), p_.az.data(),
+                           p_.px.data(), p_.py.data(), p_.pz.data(), p_.vx.data(), p_.vy.data(),
+                           p_.vz.data());
+}
+
+void System::kick_range(std::size_t i0, std::size_t i1) {
+  // the second half-kick v += h/2 a(x_{n+1}) of the particles [i0, i1)
+  kick_update(i0, i1, 0.5 * h_, g_.x, g_.y, g_.z, p_.invm.data(), p_.ex.data(), p_.ey.data(),
+              p_.ez.data(), p_.ax.data(), p_.ay.data(), p_.az.data(), p_.vx.data(), p_.vy.data(),
+              p_.vz.data());
+}
+
+void System::kick_drift_all_spin_members(int64_t step_index) {
+  // First half of velocity Verlet for every particle (kick_drift_range) and for the list
+  // members omega += h/2 T/I, in the same parallel region (other arrays: no barrier between
+  // them; one wake-up of the team per half step, not two). Static partition over threads
+  // (deterministic); serial below 8192 particles, where a parallel region costs more than it
+  // saves.
+  const std::size_t n = p_.size();
+  const int nt = particle_threads();
+  if (int(tbuf_.size()) < nt) tbuf_.resize(nt);
   const std::size_t nm = members_.size();
   double vmax2 = 0.0;
   if (nt == 1) {
-    vmax2 = body(0, n, tbuf_[0]);
+    vmax2 = kick_drift_range(0, n, step_index, tbuf_[0]);
     kick_spin_range(0, nm);
   } else {
 #pragma omp parallel num_threads(nt) reduction(max : vmax2)
     {
       const int t = omp_get_thread_num(), T = omp_get_num_threads();
-      const std::size_t i0 = n * t / T, i1 = n * (t + 1) / T;
-      vmax2 = std::max(vmax2, body(i0, i1, tbuf_[t]));
+      vmax2 = std::max(vmax2, kick_drift_range(n * t / T, n * (t + 1) / T, step_index, tbuf_[t]));
       kick_spin_range(nm * t / T, nm * (t + 1) / T);
     }
   }
-  disp_ += h * std::sqrt(vmax2);
+  disp_ += h_ * std::sqrt(vmax2);
   merge_thread_crossings();
 }
 
@@ -140,14 +150,12 @@ void System::kick_members_and_all(bool all) {
   const double hh = 0.5 * h_;
   if (all) {
     const std::size_t n = p_.size();
-    const int nt = n > 8192 ? omp_get_max_threads() : 1;
+    const int nt = particle_threads();
     const std::size_t nm = members_.size();
 #pragma omp parallel num_threads(nt) if (nt > 1)
     {
       const int t = omp_get_thread_num(), T = omp_get_num_threads();
-      kick_update(n * t / T, n * (t + 1) / T, hh, g_.x, g_.y, g_.z, p_.invm.data(), p_.ex.data(),
-                  p_.ey.data(), p_.ez.data(), p_.ax.data(), p_.ay.data(), p_.az.data(),
-                  p_.vx.data(), p_.vy.data(), p_.vz.data());
+      kick_range(n * t / T, n * (t + 1) / T);
       kick_spin_range(nm * t / T, nm * (t + 1) / T);  // the members' spin in the same region
     }
   } else {
@@ -190,14 +198,95 @@ void System::kick_spin_range(std::size_t m0, std::size_t m1) {
 }
 
 template <LawKind L>
+int64_t System::team_steps(int64_t s0, int64_t n, bool& whole, bool& drifted) {
+  // Steps s0.. of the interval in one parallel region whose threads stay together from step
+  // to step, meeting at a SpinBarrier three times a step: after the drift (the list check
+  // needs every displacement, the forces every position), between the force pass's two
+  // stages, and after it (the kick needs every sum). A thread's particles and members are
+  // those of the one-region-per-phase steps (the same static partition), so the kick of one
+  // step and the drift of the next need no barrier, and every result is the same bits.
+  // Returns the step at which the team stopped: n, or one whose drift is done (drifted) and
+  // whose list must be rebuilt. An overlap over the limit throws, after the region, as the
+  // pass on its own would. whole: false when the runtime gave fewer threads (nothing done).
+  const int nt = omp_get_max_threads();
+  const std::size_t n_p = p_.size(), nm = members_.size();
+  forces_prepare(nt);
+  if (int(tbuf_.size()) < nt) tbuf_.resize(nt);
+  SpinBarrier barrier(nt);
+  std::vector<double> vmax2(nt, 0.0);
+  std::vector<int64_t> bad_pp(nt, kNone), bad_pw(nt, kNone);
+  const double disp0 = disp_, h = h_, skin = skin_;
+  int64_t stop = n;
+  bool failed = false;
+  double disp = disp0;
+#pragma omp parallel num_threads(nt)
+  {
+    const int th = omp_get_thread_num();
+    if (omp_get_num_threads() != nt) {
+      if (th == 0) whole = false;
+    } else {
+      const std::size_t i0 = n_p * th / nt, i1 = n_p * (th + 1) / nt;
+      const std::size_t m0 = nm * th / nt, m1 = nm * (th + 1) / nt;
+      const TeamPass pass{th, nt, &barrier, bad_pp.data(), bad_pw.data()};
+      double d = disp0;  // each thread's copy of disp_ (the same bits on every thread)
+      for (int64_t s = s0; s < n; ++s) {
+        const int64_t idx = step_ + s;
+        vmax2[th] = kick_drift_range(i0, i1, idx, tbuf_[th]);
+        kick_spin_range(m0, m1);
+        barrier.wait();
+        double v2 = 0.0;
+        for (int t = 0; t < nt; ++t) v2 = std::max(v2, vmax2[t]);
+        d += h * std::sqrt(v2);
+        if (2.0 * d > skin) {  // every thread decides the same
+          if (th == 0) { stop = s; disp = d; }
+          break;
+        }
+        if (th == 0) merge_thread_crossings();  // (the others' next writes come after a barrier)
+        bad_pp[th] = bad_pw[th] = kNone;
+        compute_forces<L>(idx, &pass);
+        barrier.wait();
+        const int64_t bpp = *std::min_element(bad_pp.begin(), bad_pp.end());
+        const int64_t bpw = *std::min_element(bad_pw.begin(), bad_pw.end());
+        if (bpp != kNone || bpw != kNone) {
+          if (th == 0) { stop = s; disp = d; failed = true; }
+          break;
+        }
+        if (th == 0) forces_finish(idx, nt, kNone, kNone);  // (events: only thread 0's)
+        kick_range(i0, i1);
+        kick_spin_range(m0, m1);
+        if (th == 0 && s + 1 == n) disp = d;
+      }
+    }
+  }
+  if (!whole) return s0;
+  disp_ = disp;
+  if (stop < n) {
+    merge_thread_crossings();  // (the stop's drift)
+    if (failed)
+      forces_finish(step_ + stop, nt, *std::min_element(bad_pp.begin(), bad_pp.end()),
+                    *std::min_element(bad_pw.begin(), bad_pw.end()));
+    drifted = true;
+  }
+  return stop;
+}
+
+template <LawKind L>
 void System::interval_global(int64_t n) {
   // The history stays inline in the Verlet list from one interval to the next; the id-keyed
   // maps are written only when something needs them (sync_history).
   if (!lists_valid_) rebuild_verlet();
   else if (!hist_inline_) load_history();
+  bool team = particle_threads() > 1;  // (a runtime that gives fewer threads: no team)
   for (int64_t s = 0; s < n; ++s) {
+    // on several threads, a team for as long as the list stands (team_steps); the step at
+    // which it stopped for a rebuild, its drift done, continues here
+    bool drifted = false;
+    if (team && force_threads() > 1 && n - s > 1) {
+      s = team_steps<L>(s, n, team, drifted);
+      if (s == n) break;
+    }
     const int64_t idx = step_ + s;
-    kick_drift_all_spin_members(idx);
+    if (!drifted) kick_drift_all_spin_members(idx);
     if (2.0 * disp_ > skin_) rebuild_verlet();
     compute_forces<L>(idx);
     kick_members_and_all(true);

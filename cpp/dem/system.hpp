@@ -37,7 +37,10 @@
 // stepping and the velocity-Verlet kernels (stepping.cpp), the multi-rate look-ahead
 // (lookahead.cpp) and scheduler (multirate.cpp), checkpoint serialisation (checkpoint.cpp).
 #pragma once
+#include <omp.h>
+
 #include <cstdint>
+#include <limits>
 #include <map>
 #include <stdexcept>
 #include <string>
@@ -45,6 +48,7 @@
 #include <utility>
 #include <vector>
 
+#include "common/spin_barrier.hpp"
 #include "dem/broad_phase.hpp"
 #include "dem/contact_laws.hpp"
 #include "dem/events.hpp"
@@ -187,14 +191,40 @@ class System {
   bool wall_reach(const Wall& W, Vec3 x0, Vec3 v, Vec3 a, double dev, double r, double T) const;
   template <LawKind L>
   bool build_groups(int64_t n, std::size_t limit);
+  // One thread's part of a force pass run by a team (interval_global's team steps): its
+  // index, the team size, the team's barrier and the first pair / wall entry over the overlap
+  // limit that each thread found (kNone: none).
+  struct TeamPass {
+    int thread, threads;
+    SpinBarrier* barrier;
+    int64_t* bad_pp;
+    int64_t* bad_pw;
+  };
+  static constexpr int64_t kNone = std::numeric_limits<int64_t>::max();
   template <LawKind L>
-  void compute_forces(int64_t step_index);
+  void compute_forces(int64_t step_index, const TeamPass* team = nullptr);
+  // the threads of the force pass: several above 4096 listed contacts
+  int force_threads() const {
+    return pairs_.size() + wpairs_.size() > 4096 ? omp_get_max_threads() : 1;
+  }
+  void forces_prepare(int nt);
+  void forces_finish(int64_t step_index, int nt, int64_t bad_pp, int64_t bad_pw);
+  // the threads of the kicks and drifts: several above 8192 particles
+  int particle_threads() const { return p_.size() > 8192 ? omp_get_max_threads() : 1; }
+  template <LawKind L>
+  int64_t team_steps(int64_t s0, int64_t n, bool& whole, bool& drifted);
   template <LawKind L>
   double stored_energy_pair(int32_t i, int32_t j, const Spring& s) const;
   template <LawKind L>
   double stored_energy_wall(int32_t i, int32_t w, const Spring& s) const;
 
   void rebuild_verlet();
+  struct OpenContact {
+    int32_t i, b;  // a particle and its partner: a particle or a wall
+    Spring s;
+  };
+  void carry_history(const std::vector<OpenContact>& open_pp,
+                     const std::vector<OpenContact>& open_pw, const std::vector<int32_t>& now);
   void load_history();
   // Write the inline history of the pair lists to the id-keyed maps (when they are stale).
   void sync_history() const;
@@ -203,6 +233,9 @@ class System {
   void kick_spin_members();
   void kick_spin_range(std::size_t m0, std::size_t m1);  // members_[m0, m1)
   void kick_drift_all_spin_members(int64_t step_index);
+  double kick_drift_range(std::size_t i0, std::size_t i1, int64_t step_index,
+                          std::vector<Crossing>& buf);
+  void kick_range(std::size_t i0, std::size_t i1);
   void kick_drift_members(int64_t step_index);
   void kick_members_and_all(bool all);
   void free_flight(int64_t n);
@@ -262,6 +295,7 @@ class System {
   // current pair lists and the particles they touch
   std::vector<PairEntry> pairs_;
   std::vector<WallEntry> wpairs_;
+  std::vector<std::vector<PairEntry>> pair_parts_;  // per thread, the Verlet build's (rebuild_verlet)
   std::vector<int32_t> members_;
   std::vector<uint8_t> is_member_;
   // The force pass in two stages (forces.cpp): each listed contact writes what it adds to

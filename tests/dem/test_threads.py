@@ -127,7 +127,7 @@ def test_overlap_limit_reported_on_two_threads():
     assert msgs[0] == msgs[1] and "overlap with particle" in msgs[0]
 
 
-def lattice_bed(threads: int, m: int = 22):
+def lattice_bed(threads: int, m: int = 22, skin: float = 5e-6):
     """m^3 spheres (10,648 for m = 22: above the 8192 from which the global mode renumbers the
     particles in cell order) on a cubic lattice of spacing 2 r (1 - 0.002), in a shuffled order of
     insertion (so the renumbering moves every particle), with random velocities: six contacts per
@@ -138,7 +138,7 @@ def lattice_bed(threads: int, m: int = 22):
     g = np.arange(m) * 2.0 * r * (1.0 - 0.002) + r
     x = np.stack(np.meshgrid(g, g, g, indexing="ij"), axis=-1).reshape(-1, 3)
     x = x[rng.permutation(len(x))] + rng.normal(0.0, 1e-3 * r, x.shape)
-    s = System("hertz_mindlin", gravity=(0, 0, -2e4), dt=2e-9, flight_step=2e-7, skin=5e-6)
+    s = System("hertz_mindlin", gravity=(0, 0, -2e4), dt=2e-9, flight_step=2e-7, skin=skin)
     s.add_material(STEEL)
     s.add_spheres(x, radii=np.full(len(x), r), velocities=rng.normal(0.0, 0.2, x.shape))
     s.add_plane((0, 0, 0), (0, 0, 1), name="floor")
@@ -188,3 +188,47 @@ def test_renumbered_bed_same_bits_on_one_two_three_threads():
                 np.testing.assert_allclose(out[key][k], a, rtol=1e-12)
             else:
                 assert np.array_equal(a, out[key][k]), (key, k)
+
+
+def test_rebuilds_within_the_team_same_bits_on_one_two_three_threads():
+    """On several threads a large bed runs its steps in one team of threads for as long as the
+    Verlet list stands; a list rebuild stops the team after that step's drift, carries the
+    open contacts to the new list through the renumbering, and the team resumes. With a skin
+    of 0.2 um the lattice bed rebuilds every few tens of steps: 1, 2 and 3 threads give the same
+    bits per particle id (collision events and stored energy included), and so does a run whose
+    history is read back (written to the maps) between its parts."""
+    out = {}
+    for threads in (1, 2, 3):
+        s = lattice_bed(threads, skin=2e-7)
+        s.advance_steps(240, multirate=False)
+        assert s.stats()["rebuilds"] >= 4
+        out[threads] = by_id(s)
+    s = lattice_bed(2, skin=2e-7)
+    for _ in range(4):
+        s.advance_steps(60, multirate=False)
+        s.contact_energy()
+    out["split"] = by_id(s)
+    core_common.set_threads(DEFAULT_THREADS)
+    for key in (2, 3, "split"):
+        for k, a in out[1].items():
+            if key == "split" and k == "energy":  # (the map's iteration order: see above)
+                np.testing.assert_allclose(out[key][k], a, rtol=1e-12)
+            else:
+                assert np.array_equal(a, out[key][k]), (key, k)
+
+
+def test_overlap_limit_reported_within_the_team():
+    """A pair over the overlap limit found by the team's force pass stops the run with the
+    message of the one-thread pass, the state left as that pass leaves it."""
+    msgs, states = [], []
+    for th in (1, 2):
+        s = lattice_bed(th)
+        s.advance_steps(20, multirate=False)
+        s.add_spheres(s.positions()[:1] + [1e-6, 0, 0], radii=[37.5e-6])  # 97 % overlap
+        with pytest.raises(SimulationError) as ei:
+            s.advance_steps(5, multirate=False)
+        msgs.append(str(ei.value))
+        states.append(by_id(s)["x"])
+        core_common.set_threads(DEFAULT_THREADS)
+    assert msgs[0] == msgs[1] and "overlap with particle" in msgs[0]
+    assert np.array_equal(states[0], states[1])
