@@ -146,6 +146,7 @@ void System::remove_escaped() {
                           p_.rad[i], p_.ncoll[i]});
       ++removed_by_[b];
       ++stats_.removed;
+      if (gone.empty()) release_history();  // (before any particle moves)
       gone.push_back(p_.id[i]);
       p_.swap_remove(i);
     } else {
@@ -168,6 +169,7 @@ void System::remove_ids(const std::vector<int64_t>& ids, int32_t boundary) {
                           {p_.vx[i], p_.vy[i], p_.vz[i]}, p_.rad[i], p_.ncoll[i]});
       ++removed_by_[boundary];
       ++stats_.removed;
+      if (gone.empty()) release_history();  // (before any particle moves)
       gone.push_back(p_.id[i]);
       p_.swap_remove(i);
     } else {
@@ -179,8 +181,7 @@ void System::remove_ids(const std::vector<int64_t>& ids, int32_t boundary) {
 
 void System::forget(std::vector<int64_t>& gone) {
   if (!gone.empty()) {
-    sync_history();
-    hist_inline_ = false;  // the maps hold the history now; the lists name removed particles
+    release_history();  // (done before the removal moved particles; the lists name removed ones)
     lists_valid_ = false;
     std::sort(gone.begin(), gone.end());
     auto dead = [&](int64_t a) { return std::binary_search(gone.begin(), gone.end(), a); };

@@ -13,15 +13,13 @@ namespace powderstream::dem {
 void System::load_history() {
   std::size_t found = 0;
   for (auto& e : pairs_) {
-    e.key = pp_key(p_.id[e.i], p_.id[e.j]);
-    auto it = pp_hist_.find(e.key);
+    auto it = pp_hist_.find(pp_key(p_.id[e.i], p_.id[e.j]));
     e.active = it != pp_hist_.end();
     e.s = e.active ? it->second : Spring{};
     found += e.active;
   }
   for (auto& e : wpairs_) {
-    e.key = pw_key(p_.id[e.i], e.w);
-    auto it = pw_hist_.find(e.key);
+    auto it = pw_hist_.find(pw_key(p_.id[e.i], e.w));
     e.active = it != pw_hist_.end();
     e.s = e.active ? it->second : Spring{};
     found += e.active;
@@ -34,7 +32,7 @@ void System::load_history() {
     std::unordered_map<int64_t, int32_t> at;
     for (std::size_t i = 0; i < p_.size(); ++i) at[p_.id[i]] = int32_t(i);
     std::unordered_map<uint64_t, int> listed;
-    for (const auto& e : pairs_) listed[e.key] = 1;
+    for (const auto& e : pairs_) listed[pp_key(p_.id[e.i], p_.id[e.j])] = 1;
     std::ostringstream bad;
     std::vector<uint64_t> closed_pp, closed_pw;
     for (const auto& [key, sp] : pp_hist_) {
@@ -45,7 +43,7 @@ void System::load_history() {
       else bad << " particles " << (key >> 32) << "-" << (key & 0xffffffffull);
     }
     listed.clear();
-    for (const auto& e : wpairs_) listed[e.key] = 1;
+    for (const auto& e : wpairs_) listed[pw_key(p_.id[e.i], e.w)] = 1;
     for (const auto& [key, sp] : pw_hist_) {
       if (listed.count(key)) continue;
       const int32_t i = at.at(int64_t(key >> 12));
@@ -64,15 +62,23 @@ void System::load_history() {
 
 void System::sync_history() const {
   // Nothing needs the id-keyed maps while the lists stand (the global mode keeps its Verlet
-  // list over many intervals), so they are written only on demand: the keys are ids, valid
-  // whatever happened to the particle order since load_history.
+  // list over many intervals), so they are written only on demand. The keys are the ids of
+  // the entries' particles: the particles do not move while the lists hold the history (a
+  // rebuild renumbers them after taking the history out, a removal after release_history).
   if (!hist_inline_) return;
   pp_hist_.clear();
   pw_hist_.clear();
   for (const auto& e : pairs_)
-    if (e.active) pp_hist_.emplace(e.key, e.s);
+    if (e.active) pp_hist_.emplace(pp_key(p_.id[e.i], p_.id[e.j]), e.s);
   for (const auto& e : wpairs_)
-    if (e.active) pw_hist_.emplace(e.key, e.s);
+    if (e.active) pw_hist_.emplace(pw_key(p_.id[e.i], e.w), e.s);
+}
+
+void System::release_history() {
+  // the maps take the history over from the lists (before particles move or leave)
+  if (!hist_inline_) return;
+  sync_history();
+  hist_inline_ = false;
 }
 
 void System::build_incidence() {
@@ -217,7 +223,7 @@ void System::rebuild_verlet() {
       return [&](int32_t i, int32_t j) {
         const Vec3 d{p_.px[j] - p_.px[i], p_.py[j] - p_.py[i], p_.pz[j] - p_.pz[i]};
         const double c = p_.rad[i] + p_.rad[j] + skin_;
-        if (norm2(d) < c * c) out.push_back({std::min(i, j), std::max(i, j), false, {}, 0});
+        if (norm2(d) < c * c) out.push_back({std::min(i, j), std::max(i, j), false, {}});
       };
     };
     auto by_pair = [](const PairEntry& a, const PairEntry& b) {
@@ -258,7 +264,7 @@ void System::rebuild_verlet() {
       const Vec3 xi{p_.px[i], p_.py[i], p_.pz[i]};
       if (walls_[w].lower_bound(xi) - p_.rad[i] >= walls_[w].lipschitz * skin_) continue;
       const double d = walls_[w].distance(xi, nullptr) - p_.rad[i];
-      if (d < walls_[w].lipschitz * skin_) wpairs_.push_back({int32_t(i), int32_t(w), false, {}, 0});
+      if (d < walls_[w].lipschitz * skin_) wpairs_.push_back({int32_t(i), int32_t(w), false, {}});
     }
   }
   refresh_members();
@@ -274,10 +280,8 @@ void System::carry_history(const std::vector<OpenContact>& open_pp,
                            const std::vector<int32_t>& now) {
   // The new lists are sorted: pairs by (i, j), wall entries by (wall, i). Each open contact
   // of the old lists is found by binary search in the run of its first particle (its wall)
-  // and keeps its spring; the keys are set for the maps (sync_history).
+  // and keeps its spring.
   const std::size_t n = p_.size();
-  for (auto& e : pairs_) e.key = pp_key(p_.id[e.i], p_.id[e.j]);
-  for (auto& e : wpairs_) e.key = pw_key(p_.id[e.i], e.w);
   std::vector<int32_t> run(n + 1, 0);  // pairs_[run[i] .. run[i+1]): those of first particle i
   for (const auto& e : pairs_) ++run[e.i + 1];
   for (std::size_t i = 0; i < n; ++i) run[i + 1] += run[i];

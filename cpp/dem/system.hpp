@@ -5,8 +5,9 @@
 // allocation in a time step; removal swaps the last particle into the hole and keeps the
 // stable `id`. Contact history (the tangential spring) is held inline in the pair lists
 // while they stand; the hash maps keyed by the ordered pair of ids (which survive
-// re-ordering) are written only when something needs them: a list rebuild, the multi-rate
-// look-ahead, a removal, a checkpoint, the stored-energy diagnostics (System::sync_history).
+// re-ordering) are written only when something needs them: the multi-rate look-ahead, a
+// removal, a checkpoint, the stored-energy diagnostics (System::sync_history). A Verlet
+// rebuild carries the history from the old list to the new one by particle index.
 //
 // Time: an integer step counter times the contact step h (exact, reproducible). Time is cut
 // into intervals of `nflight` steps (the flight step H = nflight h); removal happens at these
@@ -170,13 +171,11 @@ class System {
     int32_t i, j;
     bool active;
     Spring s;
-    uint64_t key;
   };
   struct WallEntry {
     int32_t i, w;
     bool active;
     Spring s;
-    uint64_t key;
   };
 
   template <LawKind L>
@@ -228,6 +227,7 @@ class System {
   void load_history();
   // Write the inline history of the pair lists to the id-keyed maps (when they are stale).
   void sync_history() const;
+  void release_history();
   void build_incidence();
   void split_pass(int nt);
   void kick_spin_members();
