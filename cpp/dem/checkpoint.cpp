@@ -287,7 +287,7 @@ void System::import_state(const StateArrays& s) {
   for (auto& b : tbuf_) b.clear();
   pairs_.clear();
   wpairs_.clear();
-  for (std::size_t k = 0; k < vp.size(); k += 2) pairs_.push_back({vp[k], vp[k + 1], false, {}});
+  for (std::size_t k = 0; k < vp.size(); k += 2) pairs_.push_back({vp[k], vp[k + 1], {}});
   for (std::size_t k = 0; k < vw.size(); k += 2) wpairs_.push_back({vw[k], vw[k + 1], false, {}});
   refresh_members();
   lists_valid_ = cnt[8] != 0;

@@ -58,6 +58,7 @@ void System::compute_forces(int64_t step_index, const TeamPass* team) {
   // bodies (pair_range). Lane-wise IEEE arithmetic, so the values are those of a scalar pass
   // bit for bit on every path (benchmarks/dem/results/contact_bed_avx512.md).
   const PairEntry* pe = pairs_.data();  // (not restrict: pass (c) writes the entries)
+  uint8_t* popen = pair_open_.data();
   const double* __restrict px = p_.px.data();
   const double* __restrict py = p_.py.data();
   const double* __restrict pz = p_.pz.data();
@@ -121,7 +122,7 @@ void System::compute_forces(int64_t step_index, const TeamPass* team) {
       const double dx = px[j] - px[i], dy = py[j] - py[i], dz = pz[j] - pz[i];
       const double rs = rad[i] + rad[j];
       const bool touch = dx * dx + dy * dy + dz * dz < rs * rs;
-      const Vec3 f = select(e.active, e.s.f, Vec3{});  // a new contact's spring starts at zero
+      const Vec3 f = select(popen[k0 + q] != 0, e.s.f, Vec3{});  // a new contact's spring starts at zero
       B.apart[na] = q;
       B.at[nt] = q;
       B.ti[nt] = i;
@@ -190,8 +191,8 @@ void System::compute_forces(int64_t step_index, const TeamPass* team) {
         }
         const std::size_t k = b0 + std::size_t(B.at[m]);
         PairEntry& e = pairs_[k];
-        if (!e.active) {
-          e.active = true;
+        if (!popen[k]) {
+          popen[k] = 1;
           const Geometry g = geometry(e.i, e.j);
           const Vec3 xi{px[e.i], py[e.i], pz[e.i]};
           ev.pp.push_back({int64_t(k), CollisionEvent{t, xi + g.ai * g.n, dot(g.dv, g.n),
@@ -205,8 +206,7 @@ void System::compute_forces(int64_t step_index, const TeamPass* team) {
       // so their order does not matter; two lists, not one test per entry that would mispredict)
       for (int a = 0; a < B.na && B.apart[a] < stop; ++a) {
         const std::size_t k = b0 + std::size_t(B.apart[a]);
-        PairEntry& e = pairs_[k];
-        if (e.active) { e.active = false; e.s = Spring{}; }
+        if (popen[k]) { popen[k] = 0; pairs_[k].s = Spring{}; }
         apart(k);
       }
       if (stop < nb) return int64_t(b0) + stop;

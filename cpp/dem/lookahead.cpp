@@ -183,7 +183,7 @@ bool System::build_groups(int64_t nsteps, std::size_t limit) {
     sweep_.visit(xi - Vec3{R, R, R}, xi + Vec3{R, R, R}, [&](int32_t j) {
       if (is_member_[j]) return;
       if (linked(i, j)) pairs_.push_back({int32_t(std::min<std::size_t>(i, j)),
-                                          int32_t(std::max<std::size_t>(i, j)), false, {}});
+                                          int32_t(std::max<std::size_t>(i, j)), {}});
     });
   };
   auto member_pairs = [&]() {
@@ -193,7 +193,7 @@ bool System::build_groups(int64_t nsteps, std::size_t limit) {
       for (std::size_t a = 0; a < m; ++a)
         for (std::size_t b = a + 1; b < m; ++b)
           if (linked(std::size_t(members_[a]), std::size_t(members_[b])))
-            pairs_.push_back({members_[a], members_[b], false, {}});  // members_ ascending
+            pairs_.push_back({members_[a], members_[b], {}});  // members_ ascending
       return;
     }
     for (const int32_t i : members_) {
@@ -202,7 +202,7 @@ bool System::build_groups(int64_t nsteps, std::size_t limit) {
                        0.5 * (norm(acc(i) - ab) + adev_max) * H * H + margin;
       sweep_.visit(xi - Vec3{R, R, R}, xi + Vec3{R, R, R}, [&](int32_t j) {
         if (!is_member_[j] || j <= i) return;
-        if (linked(std::size_t(i), std::size_t(j))) pairs_.push_back({i, j, false, {}});
+        if (linked(std::size_t(i), std::size_t(j))) pairs_.push_back({i, j, {}});
       });
     }
   };
@@ -223,7 +223,7 @@ bool System::build_groups(int64_t nsteps, std::size_t limit) {
       const double dx = p_.px[j] - p_.px[i], dy = p_.py[j] - p_.py[i], dz = p_.pz[j] - p_.pz[i];
       if (dx * dx + dy * dy + dz * dz >= b2) return;
       if (linked(std::size_t(i), std::size_t(j)))
-        pairs_.push_back({std::min(i, j), std::max(i, j), false, {}});
+        pairs_.push_back({std::min(i, j), std::max(i, j), {}});
     });
   }
   for (std::size_t i = 0; i < n; ++i) wall_search(i);

@@ -100,8 +100,8 @@ int64_t System::safe_jump(int64_t remaining) const {
   // wall no earlier than (gap - margin) / (L_w (|v_i| + |a_i| T/2)). Returns the number of
   // whole contact steps that can be jumped by exact free flight (0: step normally); one step
   // is kept in hand so that a contact starts in a small step exactly as in the global run.
-  for (const auto& e : pairs_)
-    if (e.active) return 0;
+  for (const uint8_t o : pair_open_)
+    if (o) return 0;
   for (const auto& e : wpairs_)
     if (e.active) return 0;
   const double T = double(remaining) * h_;

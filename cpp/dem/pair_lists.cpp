@@ -12,11 +12,12 @@ namespace powderstream::dem {
 
 void System::load_history() {
   std::size_t found = 0;
-  for (auto& e : pairs_) {
+  for (std::size_t k = 0; k < pairs_.size(); ++k) {
+    PairEntry& e = pairs_[k];
     auto it = pp_hist_.find(pp_key(p_.id[e.i], p_.id[e.j]));
-    e.active = it != pp_hist_.end();
-    e.s = e.active ? it->second : Spring{};
-    found += e.active;
+    pair_open_[k] = it != pp_hist_.end();
+    e.s = pair_open_[k] ? it->second : Spring{};
+    found += pair_open_[k];
   }
   for (auto& e : wpairs_) {
     auto it = pw_hist_.find(pw_key(p_.id[e.i], e.w));
@@ -68,8 +69,8 @@ void System::sync_history() const {
   if (!hist_inline_) return;
   pp_hist_.clear();
   pw_hist_.clear();
-  for (const auto& e : pairs_)
-    if (e.active) pp_hist_.emplace(pp_key(p_.id[e.i], p_.id[e.j]), e.s);
+  for (std::size_t k = 0; k < pairs_.size(); ++k)
+    if (pair_open_[k]) pp_hist_.emplace(pp_key(p_.id[pairs_[k].i], p_.id[pairs_[k].j]), pairs_[k].s);
   for (const auto& e : wpairs_)
     if (e.active) pw_hist_.emplace(pw_key(p_.id[e.i], e.w), e.s);
 }
@@ -116,7 +117,7 @@ void System::split_pass(int nt) {
   const std::size_t np = pairs_.size(), nw = wpairs_.size();
   const int32_t n = int32_t(p_.size());
   std::vector<double> work(np + 1, 0.0);
-  for (std::size_t k = 0; k < np; ++k) work[k + 1] = work[k] + (pairs_[k].active ? 1.0 : kApartWork);
+  for (std::size_t k = 0; k < np; ++k) work[k + 1] = work[k] + (pair_open_[k] ? 1.0 : kApartWork);
   std::vector<double> share(nt, 1.0 / nt);
   if (int(block_time_.size()) == nt) {
     double sum = 0.0;
@@ -179,6 +180,7 @@ void System::refresh_members() {
   for (std::size_t i = 0; i < p_.size(); ++i)
     if (is_member_[i]) members_.push_back(int32_t(i));
   inc_valid_ = false;  // built by the first force pass on several threads (build_incidence)
+  pair_open_.assign(pairs_.size(), 0);  // (set by load_history or carry_history)
 }
 
 void System::rebuild_verlet() {
@@ -191,8 +193,8 @@ void System::rebuild_verlet() {
   const bool carry = hist_inline_;
   std::vector<OpenContact> open_pp, open_pw;
   if (carry) {
-    for (const auto& e : pairs_)
-      if (e.active) open_pp.push_back({e.i, e.j, e.s});
+    for (std::size_t k = 0; k < pairs_.size(); ++k)
+      if (pair_open_[k]) open_pp.push_back({pairs_[k].i, pairs_[k].j, pairs_[k].s});
     for (const auto& e : wpairs_)
       if (e.active) open_pw.push_back({e.i, e.w, e.s});
   }
@@ -223,7 +225,7 @@ void System::rebuild_verlet() {
       return [&](int32_t i, int32_t j) {
         const Vec3 d{p_.px[j] - p_.px[i], p_.py[j] - p_.py[i], p_.pz[j] - p_.pz[i]};
         const double c = p_.rad[i] + p_.rad[j] + skin_;
-        if (norm2(d) < c * c) out.push_back({std::min(i, j), std::max(i, j), false, {}});
+        if (norm2(d) < c * c) out.push_back({std::min(i, j), std::max(i, j), {}});
       };
     };
     auto by_pair = [](const PairEntry& a, const PairEntry& b) {
@@ -292,7 +294,7 @@ void System::carry_history(const std::vector<OpenContact>& open_pp,
     const auto first = pairs_.begin() + run[a], last = pairs_.begin() + run[a + 1];
     const auto it = std::lower_bound(first, last, b, [](const PairEntry& e, int32_t j) { return e.j < j; });
     if (it != last && it->j == b) {
-      it->active = true;
+      pair_open_[std::size_t(it - pairs_.begin())] = 1;
       it->s = c.s;
       continue;
     }

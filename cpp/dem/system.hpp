@@ -167,9 +167,8 @@ class System {
   // The free-flight benchmark (benchmarks/dem, built on request) times free_flight() alone.
   friend struct FreeFlightBenchmark;
 
-  struct PairEntry {
+  struct PairEntry {  // (32 bytes: two to a cache line; whether the contact is open: pair_open_)
     int32_t i, j;
-    bool active;
     Spring s;
   };
   struct WallEntry {
@@ -294,6 +293,7 @@ class System {
   bool hist_inline_ = false;  // the pair lists hold the current history (load_history)
   // current pair lists and the particles they touch
   std::vector<PairEntry> pairs_;
+  std::vector<uint8_t> pair_open_;  // per pair entry: its contact is open (sized by refresh_members)
   std::vector<WallEntry> wpairs_;
   std::vector<std::vector<PairEntry>> pair_parts_;  // per thread, the Verlet build's (rebuild_verlet)
   std::vector<int32_t> members_;
