@@ -36,6 +36,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import statistics
 import os
 import re
 import shutil
@@ -331,13 +332,20 @@ def main() -> None:
             return v["particle_steps_per_s"] * v["wall_s"] / v["cpu_s"]
         return None
 
-    ratios = {}
+    def round_ratio(a, bb):  # the median over the rounds of a round's a / b (the drift of the
+        # shared host's speed between rounds cancels)
+        rr = [x / y for x, y in zip(res["rounds"].get(a) or [], res["rounds"].get(bb) or []) if x and y]
+        return statistics.median(rr) if rr else None
+
+    ratios, round_ratios = {}, {}
     for a, bb in [("ours_1", "lammps_1"), ("ours_2", "lammps_2"), ("ours_2", "ours_1"),
                   ("lammps_2", "lammps_1"), ("ours_1", "baseline_1"), ("ours_2", "baseline_2"),
                   ("baseline_2", "baseline_1"), ("baseline_1", "lammps_1"), ("ours_spin_2", "ours_1"),
                   ("ours_spin_2", "ours_2")]:
         if rate(a) and rate(bb):
             ratios[f"{a}/{bb}"] = rate(a) / rate(bb)
+            round_ratios[f"{a}/{bb}"] = round_ratio(a, bb)
+    res["round_ratios"] = round_ratios
     cpu_ratios = {}
     for a, bb in [("ours_1", "lammps_1"), ("ours_1", "baseline_1"), ("baseline_1", "lammps_1")]:
         if cpu_rate(a) and cpu_rate(bb):
@@ -364,7 +372,8 @@ def main() -> None:
              "| run | particle-steps/s (wall) | per CPU second | wall [s] | CPU [s] | KE end [J] | mean overlap end [m] | contacts/particle end |",
              "|---|---|---|---|---|---|---|---|"]
     for k, v in res.items():
-        if k in ("setup", "ratios", "cpu_ratios", "end_state_relative_difference", "rounds") or not isinstance(v, dict):
+        if k in ("setup", "ratios", "round_ratios", "cpu_ratios", "end_state_relative_difference", "rounds") \
+                or not isinstance(v, dict):
             continue
         if "error" in v:
             lines.append(f"| {k} | error | | | | | | |")
@@ -376,8 +385,8 @@ def main() -> None:
     lines += ["", f"Each run's best of {args.rounds} interleaved rounds (particle-steps/s of every round: "
               + "; ".join(f"{k} " + ", ".join(f"{x:.3g}" if x else "-" for x in xs) for k, xs in res["rounds"].items())
               + f"). Load average at the end: {tuple(round(x, 2) for x in os.getloadavg())}."]
-    lines += ["", "| ratio (particle-steps/s) | value |", "|---|---|"]
-    lines += [f"| {k} | {v:.2f} |" for k, v in ratios.items()]
+    lines += ["", "| ratio (particle-steps/s) | best / best | median of the rounds' ratios |", "|---|---|---|"]
+    lines += [f"| {k} | {v:.2f} | {round_ratios[k]:.2f} |" for k, v in ratios.items()]
     lines += ["", "| ratio (particle-steps per CPU second, one thread) | value |", "|---|---|"]
     lines += [f"| {k} | {v:.2f} |" for k, v in cpu_ratios.items()]
     lines += ["", "| end state, relative difference | kinetic energy | mean overlap | contacts/particle |",

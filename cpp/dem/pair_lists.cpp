@@ -109,7 +109,7 @@ void System::split_pass(int nt) {
   // (equal shares at first), each cut back to the start of the run of its first pair's first
   // particle (pairs_ is sorted by i, then j): the pairs of a particle as the first of the two
   // then lie in one block, the block of the particle. The work of a listed pair that touches
-  // (active) is that of the contact law; one apart costs its distance test, a small fraction
+  // (open) is that of the contact law; one apart costs its distance test, a small fraction
   // (kApartWork). The rates also take in what the count misses (the slab at the floor has
   // more wall contacts and denser contacts; a thread may share its core). The split does not
   // change a bit of the results (every sum keeps the list order), only the balance.
