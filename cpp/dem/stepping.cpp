@@ -37,6 +37,32 @@ double kick_drift_update(std::size_t i0, std::size_t i1, double h, double gx, do
   return vmax2;
 }
 
+// The second half-kick of one step and the whole first half of the next, in one pass over
+// [i0, i1): v += h/2 a twice (the same a: no force pass between them), then x += h v; returns
+// max |v|^2. Each addition is the one the two passes would make, so the same bits.
+double kick_kick_drift_update(std::size_t i0, std::size_t i1, double h, double gx, double gy,
+                              double gz, const double* __restrict invm,
+                              const double* __restrict ex, const double* __restrict ey,
+                              const double* __restrict ez, const double* __restrict ax,
+                              const double* __restrict ay, const double* __restrict az,
+                              double* __restrict px, double* __restrict py, double* __restrict pz,
+                              double* __restrict vx, double* __restrict vy, double* __restrict vz) {
+  const double hh = 0.5 * h;
+  double vmax2 = 0.0;
+#pragma omp simd reduction(max : vmax2)
+  for (std::size_t i = i0; i < i1; ++i) {
+    const double im = invm[i];
+    const double kx = hh * (gx + ex[i] * im + ax[i]);
+    const double ky = hh * (gy + ey[i] * im + ay[i]);
+    const double kz = hh * (gz + ez[i] * im + az[i]);
+    const double vhx = (vx[i] + kx) + kx, vhy = (vy[i] + ky) + ky, vhz = (vz[i] + kz) + kz;
+    vx[i] = vhx; vy[i] = vhy; vz[i] = vhz;
+    px[i] = px[i] + h * vhx; py[i] = py[i] + h * vhy; pz[i] = pz[i] + h * vhz;
+    vmax2 = std::max(vmax2, vhx * vhx + vhy * vhy + vhz * vhz);
+  }
+  return vmax2;
+}
+
 // v += h/2 a over [0, n) (the second half-kick of every particle), vectorisable as above.
 void kick_update(std::size_t i0, std::size_t i1, double hh, double gx, double gy, double gz,
                  const double* __restrict invm, const double* __restrict ex,
@@ -89,6 +115,13 @@ void System::kick_range(std::size_t i0, std::size_t i1) {
   kick_update(i0, i1, 0.5 * h_, g_.x, g_.y, g_.z, p_.invm.data(), p_.ex.data(), p_.ey.data(),
               p_.ez.data(), p_.ax.data(), p_.ay.data(), p_.az.data(), p_.vx.data(), p_.vy.data(),
               p_.vz.data());
+}
+
+double System::kick_kick_drift_range(std::size_t i0, std::size_t i1) {
+  return kick_kick_drift_update(i0, i1, h_, g_.x, g_.y, g_.z, p_.invm.data(), p_.ex.data(),
+                                p_.ey.data(), p_.ez.data(), p_.ax.data(), p_.ay.data(),
+                                p_.az.data(), p_.px.data(), p_.py.data(), p_.pz.data(),
+                                p_.vx.data(), p_.vy.data(), p_.vz.data());
 }
 
 void System::kick_drift_all_spin_members(int64_t step_index) {
@@ -181,6 +214,23 @@ void System::kick_spin_members() {
   }
 }
 
+void System::kick_spin_twice_range(std::size_t m0, std::size_t m1) {
+  // omega += h/2 T/I twice (the end of one step, the start of the next), one pass
+  const double hh = 0.5 * h_;
+  const int32_t* __restrict mem = members_.data();
+  double* __restrict wx = p_.wx.data();
+  double* __restrict wy = p_.wy.data();
+  double* __restrict wz = p_.wz.data();
+  const double* __restrict bx = p_.bx.data();
+  const double* __restrict by = p_.by.data();
+  const double* __restrict bz = p_.bz.data();
+  for (std::size_t m = m0; m < m1; ++m) {
+    const int32_t i = mem[m];
+    const double kx = hh * bx[i], ky = hh * by[i], kz = hh * bz[i];
+    wx[i] = (wx[i] + kx) + kx; wy[i] = (wy[i] + ky) + ky; wz[i] = (wz[i] + kz) + kz;
+  }
+}
+
 void System::kick_spin_range(std::size_t m0, std::size_t m1) {
   // (lane-wise: the members' angular velocities, scattered)
   const double hh = 0.5 * h_;
@@ -204,7 +254,8 @@ int64_t System::team_steps(int64_t s0, int64_t n, bool& whole, bool& drifted) {
   // needs every displacement, the forces every position), between the force pass's two
   // stages, and after it (the kick needs every sum). A thread's particles and members are
   // those of the one-region-per-phase steps (the same static partition), so the kick of one
-  // step and the drift of the next need no barrier, and every result is the same bits.
+  // step and the drift of the next need no barrier (without planes they are one pass), and
+  // every result is the same bits.
   // Returns the step at which the team stopped: n, or one whose drift is done (drifted) and
   // whose list must be rebuilt. An overlap over the limit throws, after the region, as the
   // pass on its own would. whole: false when the runtime gave fewer threads (nothing done).
@@ -216,6 +267,7 @@ int64_t System::team_steps(int64_t s0, int64_t n, bool& whole, bool& drifted) {
   std::vector<double> vmax2(nt, 0.0);
   std::vector<int64_t> bad_pp(nt, kNone), bad_pw(nt, kNone);
   const double disp0 = disp_, h = h_, skin = skin_;
+  const bool fuse = planes_.empty();
   int64_t stop = n;
   bool failed = false;
   double disp = disp0;
@@ -229,10 +281,13 @@ int64_t System::team_steps(int64_t s0, int64_t n, bool& whole, bool& drifted) {
       const std::size_t m0 = nm * th / nt, m1 = nm * (th + 1) / nt;
       const TeamPass pass{th, nt, &barrier, bad_pp.data(), bad_pw.data()};
       double d = disp0;  // each thread's copy of disp_ (the same bits on every thread)
+      bool half_done = false;  // this step's first half done with the last step's kick
       for (int64_t s = s0; s < n; ++s) {
         const int64_t idx = step_ + s;
-        vmax2[th] = kick_drift_range(i0, i1, idx, tbuf_[th]);
-        kick_spin_range(m0, m1);
+        if (!half_done) {
+          vmax2[th] = kick_drift_range(i0, i1, idx, tbuf_[th]);
+          kick_spin_range(m0, m1);
+        }
         barrier.wait();
         double v2 = 0.0;
         for (int t = 0; t < nt; ++t) v2 = std::max(v2, vmax2[t]);
@@ -252,8 +307,16 @@ int64_t System::team_steps(int64_t s0, int64_t n, bool& whole, bool& drifted) {
           break;
         }
         if (th == 0) forces_finish(idx, nt, kNone, kNone);  // (events: only thread 0's)
-        kick_range(i0, i1);
-        kick_spin_range(m0, m1);
+        // the kick, fused with the next step's first half where no plane records crossings
+        // (its test reads the velocity between the two)
+        half_done = fuse && s + 1 < n;
+        if (half_done) {
+          vmax2[th] = kick_kick_drift_range(i0, i1);
+          kick_spin_twice_range(m0, m1);
+        } else {
+          kick_range(i0, i1);
+          kick_spin_range(m0, m1);
+        }
         if (th == 0 && s + 1 == n) disp = d;
       }
     }
@@ -277,19 +340,30 @@ void System::interval_global(int64_t n) {
   if (!lists_valid_) rebuild_verlet();
   else if (!hist_inline_) load_history();
   bool team = particle_threads() > 1;  // (a runtime that gives fewer threads: no team)
+  // on one thread, without planes to record crossings on, a step's kick and the next step's
+  // first half are one pass (as in team_steps)
+  const bool fuse = particle_threads() == 1 && planes_.empty();
+  bool drifted = false;  // the first half of step s done
   for (int64_t s = 0; s < n; ++s) {
     // on several threads, a team for as long as the list stands (team_steps); the step at
     // which it stopped for a rebuild, its drift done, continues here
-    bool drifted = false;
     if (team && force_threads() > 1 && n - s > 1) {
       s = team_steps<L>(s, n, team, drifted);
       if (s == n) break;
     }
     const int64_t idx = step_ + s;
     if (!drifted) kick_drift_all_spin_members(idx);
+    drifted = false;
     if (2.0 * disp_ > skin_) rebuild_verlet();
     compute_forces<L>(idx);
-    kick_members_and_all(true);
+    if (fuse && s + 1 < n) {
+      const double vmax2 = kick_kick_drift_range(0, p_.size());
+      kick_spin_twice_range(0, members_.size());
+      disp_ += h_ * std::sqrt(vmax2);
+      drifted = true;
+    } else {
+      kick_members_and_all(true);
+    }
   }
   stats_.small_updates += n * int64_t(p_.size());
 }
