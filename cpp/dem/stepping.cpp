@@ -214,8 +214,9 @@ void System::kick_spin_members() {
   }
 }
 
-void System::kick_spin_twice_range(std::size_t m0, std::size_t m1) {
-  // omega += h/2 T/I twice (the end of one step, the start of the next), one pass
+void System::kick_spin_range(std::size_t m0, std::size_t m1, bool twice) {
+  // omega += h/2 T/I for the members [m0, m1); twice: the end of one step and the start of
+  // the next in one pass, each addition as two passes make it (lane-wise: scattered)
   const double hh = 0.5 * h_;
   const int32_t* __restrict mem = members_.data();
   double* __restrict wx = p_.wx.data();
@@ -224,23 +225,14 @@ void System::kick_spin_twice_range(std::size_t m0, std::size_t m1) {
   const double* __restrict bx = p_.bx.data();
   const double* __restrict by = p_.by.data();
   const double* __restrict bz = p_.bz.data();
-  for (std::size_t m = m0; m < m1; ++m) {
-    const int32_t i = mem[m];
-    const double kx = hh * bx[i], ky = hh * by[i], kz = hh * bz[i];
-    wx[i] = (wx[i] + kx) + kx; wy[i] = (wy[i] + ky) + ky; wz[i] = (wz[i] + kz) + kz;
+  if (twice) {
+    for (std::size_t m = m0; m < m1; ++m) {
+      const int32_t i = mem[m];
+      const double kx = hh * bx[i], ky = hh * by[i], kz = hh * bz[i];
+      wx[i] = (wx[i] + kx) + kx; wy[i] = (wy[i] + ky) + ky; wz[i] = (wz[i] + kz) + kz;
+    }
+    return;
   }
-}
-
-void System::kick_spin_range(std::size_t m0, std::size_t m1) {
-  // (lane-wise: the members' angular velocities, scattered)
-  const double hh = 0.5 * h_;
-  const int32_t* __restrict mem = members_.data();
-  double* __restrict wx = p_.wx.data();
-  double* __restrict wy = p_.wy.data();
-  double* __restrict wz = p_.wz.data();
-  const double* __restrict bx = p_.bx.data();
-  const double* __restrict by = p_.by.data();
-  const double* __restrict bz = p_.bz.data();
   for (std::size_t m = m0; m < m1; ++m) {
     const int32_t i = mem[m];
     wx[i] += hh * bx[i]; wy[i] += hh * by[i]; wz[i] += hh * bz[i];
@@ -312,7 +304,7 @@ int64_t System::team_steps(int64_t s0, int64_t n, bool& whole, bool& drifted) {
         half_done = fuse && s + 1 < n;
         if (half_done) {
           vmax2[th] = kick_kick_drift_range(i0, i1);
-          kick_spin_twice_range(m0, m1);
+          kick_spin_range(m0, m1, true);
         } else {
           kick_range(i0, i1);
           kick_spin_range(m0, m1);
@@ -358,7 +350,7 @@ void System::interval_global(int64_t n) {
     compute_forces<L>(idx);
     if (fuse && s + 1 < n) {
       const double vmax2 = kick_kick_drift_range(0, p_.size());
-      kick_spin_twice_range(0, members_.size());
+      kick_spin_range(0, members_.size(), true);
       disp_ += h_ * std::sqrt(vmax2);
       drifted = true;
     } else {

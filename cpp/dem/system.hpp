@@ -230,13 +230,12 @@ class System {
   void build_incidence();
   void split_pass(int nt);
   void kick_spin_members();
-  void kick_spin_range(std::size_t m0, std::size_t m1);  // members_[m0, m1)
+  void kick_spin_range(std::size_t m0, std::size_t m1, bool twice = false);  // members_[m0, m1)
   void kick_drift_all_spin_members(int64_t step_index);
   double kick_drift_range(std::size_t i0, std::size_t i1, int64_t step_index,
                           std::vector<Crossing>& buf);
   void kick_range(std::size_t i0, std::size_t i1);
   double kick_kick_drift_range(std::size_t i0, std::size_t i1);
-  void kick_spin_twice_range(std::size_t m0, std::size_t m1);
   void kick_drift_members(int64_t step_index);
   void kick_members_and_all(bool all);
   void free_flight(int64_t n);
