@@ -18,10 +18,9 @@ void System::forces_prepare(int nt) {
   if (int(tev_.size()) < nt) tev_.resize(nt);
   if (nt == 1) return;
   if (!inc_valid_) build_incidence();
-  if (split_threads_ != nt) split_pass(nt);
+  if (split_threads_ != nt || icut_.back() != int32_t(p_.size())) split_pass(nt);
   const std::size_t np = pairs_.size(), nw = wpairs_.size();
   if (half_.size() < 2 * np + nw) half_.resize(2 * np + nw);
-  if (live_.size() < 2 * np + nw) live_.resize(2 * np + nw);
 }
 
 template <LawKind L>
@@ -37,11 +36,13 @@ void System::compute_forces(int64_t step_index, const TeamPass* team) {
   // faces); (2) each shared particle sums its records in the order of the one-thread pass. The
   // sum order is fixed by the lists alone, so every thread count gives the same bits - with
   // the project's -ffp-contract=off; a contracting build may fuse the one-thread pass's
-  // product and sum (a multiply-add) and differ by round-off. New-contact events and the
-  // counters are appended afterwards in list order (forces_finish).
+  // product and sum (a multiply-add) and differ by round-off. In stage (2) a thread sums the
+  // shared particles among its particles of the team steps (split_pass): once it is done,
+  // every sum of those is written, by itself or before the barrier between the stages.
+  // New-contact events and the counters are appended afterwards in list order (forces_finish).
   // With `team`, every thread of a running team calls this (interval_global's team steps,
-  // after forces_prepare): each runs its block and its share of stage (2), with the team's
-  // barrier between; the caller finishes the pass.
+  // after forces_prepare): each runs its block and its stage (2), with the team's barrier
+  // between; the caller finishes the pass, and a thread may go on with its particles at once.
   const double h = h_;
   const double t = double(step_index + 1) * h_;
   const std::size_t nm = mats_.size();
@@ -95,7 +96,7 @@ void System::compute_forces(int64_t step_index, const TeamPass* team) {
                     Vec3{vx[i] - vx[j], vy[i] - vy[j], vz[i] - vz[j]}};
   };
   constexpr int kBatch = 128;
-  // (the list entries are 48-byte structures, whose fields GCC does not load as strided
+  // (the list entries are 32-byte structures, whose fields GCC does not load as strided
   // vectors: what the vectorised passes read of them is first copied into the batch's arrays)
   struct Batch {
     // per touching entry, in list order: its place in the batch, its particles, their
@@ -172,11 +173,11 @@ void System::compute_forces(int64_t step_index, const TeamPass* team) {
     }
   };
   // Pass (c) over the pairs [k0, k1), batch by batch in list order: an entry apart closes its
-  // contact (apart(k)); a touching one over the overlap limit stops the pass and is returned;
-  // an open one stores its spring, records the event of a new contact and gives its two records
-  // to open(k, hi, hj). Returns kNone when every entry passed.
-  auto pair_range = [&](std::size_t k0, std::size_t k1, ThreadEvents& ev, auto&& open,
-                        auto&& apart) -> int64_t {
+  // contact; a touching one over the overlap limit stops the pass and is returned; an open one
+  // stores its spring, records the event of a new contact and gives its two records to
+  // open(k, i, j, hi, hj). Returns kNone when every entry passed.
+  auto pair_range = [&](std::size_t k0, std::size_t k1, ThreadEvents& ev,
+                        auto&& open) -> int64_t {
     Batch B;
     for (std::size_t b0 = k0; b0 < k1; b0 += kBatch) {
       const int nb = int(std::min<std::size_t>(kBatch, k1 - b0));
@@ -199,7 +200,8 @@ void System::compute_forces(int64_t step_index, const TeamPass* team) {
                                                       p_.id[e.i], p_.id[e.j]}});
         }
         e.s.f = Vec3{B.sx[m], B.sy[m], B.sz[m]};
-        open(k, Half{B.hv[0][m], B.hv[1][m], B.hv[2][m], B.hv[3][m], B.hv[4][m], B.hv[5][m]},
+        open(k, e.i, e.j,
+             Half{B.hv[0][m], B.hv[1][m], B.hv[2][m], B.hv[3][m], B.hv[4][m], B.hv[5][m]},
              Half{B.hv[6][m], B.hv[7][m], B.hv[8][m], B.hv[9][m], B.hv[10][m], B.hv[11][m]});
       }
       // then the entries apart before the stop: an open contact closes (they add nothing,
@@ -207,7 +209,6 @@ void System::compute_forces(int64_t step_index, const TeamPass* team) {
       for (int a = 0; a < B.na && B.apart[a] < stop; ++a) {
         const std::size_t k = b0 + std::size_t(B.apart[a]);
         if (popen[k]) { popen[k] = 0; pairs_[k].s = Spring{}; }
-        apart(k);
       }
       if (stop < nb) return int64_t(b0) + stop;
     }
@@ -255,26 +256,33 @@ void System::compute_forces(int64_t step_index, const TeamPass* team) {
     out = Half{F.x * imi, F.y * imi, F.z * imi, ci * tq.x, ci * tq.y, ci * tq.z};
     return kOpen;
   };
-  auto add = [&](int32_t i, const Half& r) {
-    p_.ax[i] += r.ax; p_.ay[i] += r.ay; p_.az[i] += r.az;
-    p_.bx[i] += r.bx; p_.by[i] += r.by; p_.bz[i] += r.bz;
+  // (the sums' pointers by value: a byte store, which may alias anything, would otherwise
+  // make the compiler reload them through the system before every addition)
+  double* const __restrict ax = p_.ax.data();
+  double* const __restrict ay = p_.ay.data();
+  double* const __restrict az = p_.az.data();
+  double* const __restrict bx = p_.bx.data();
+  double* const __restrict by = p_.by.data();
+  double* const __restrict bz = p_.bz.data();
+  auto add = [ax, ay, az, bx, by, bz](int32_t i, const Half& r) {
+    ax[i] += r.ax; ay[i] += r.ay; az[i] += r.az;
+    bx[i] += r.bx; by[i] += r.by; bz[i] += r.bz;
+  };
+  auto put = [ax, ay, az, bx, by, bz](int32_t i, const Half& r) {
+    ax[i] = r.ax; ay[i] = r.ay; az[i] = r.az;
+    bx[i] = r.bx; by[i] = r.by; bz[i] = r.bz;
   };
 
   if (nt == 1) {
     ThreadEvents& ev = tev_[0];
     ev.pp.clear();
     ev.pw.clear();
-    for (const int32_t i : members_) {
-      p_.ax[i] = p_.ay[i] = p_.az[i] = 0.0;
-      p_.bx[i] = p_.by[i] = p_.bz[i] = 0.0;
-    }
-    bad_pp = pair_range(
-        0, np, ev,
-        [&](std::size_t k, const Half& hi, const Half& hj) {
-          add(pairs_[k].i, hi);
-          add(pairs_[k].j, hj);
-        },
-        [](std::size_t) {});
+    for (const int32_t i : members_) put(i, Half{});
+    bad_pp = pair_range(0, np, ev, [&](std::size_t, int32_t i, int32_t j, const Half& hi,
+                                       const Half& hj) {
+      add(i, hi);
+      add(j, hj);
+    });
     Half hi;
     for (std::size_t k = 0; k < nw && bad_pp == kNone; ++k) {
       const int st = wall(k, ev, hi);
@@ -283,37 +291,19 @@ void System::compute_forces(int64_t step_index, const TeamPass* team) {
     }
   } else {
     Half* __restrict hp = half_.data();
-    uint8_t* __restrict live = live_.data();  // record written (contact open); apart: skipped
     const uint8_t* __restrict shared = is_shared_.data();
     // (1) block t of the split (split_pass): its members' sums start from zero, then its pairs
     // and its wall entries in list order add at once to the particles of the block, as the
     // one-thread pass does; a contact with a shared particle writes its record instead.
     auto stage1 = [&](int t, ThreadEvents& ev, int64_t& bpp, int64_t& bpw) {
-      for (int32_t m = mcut_[t]; m < mcut_[t + 1]; ++m) {
-        const int32_t i = members_[m];
-        p_.ax[i] = p_.ay[i] = p_.az[i] = 0.0;
-        p_.bx[i] = p_.by[i] = p_.bz[i] = 0.0;
-      }
+      for (int32_t m = mcut_[t]; m < mcut_[t + 1]; ++m) put(members_[m], Half{});
       const int64_t bad = pair_range(
           kcut_[t], kcut_[t + 1], ev,
-          [&](std::size_t k, const Half& hi, const Half& hj) {
-            const int32_t i = pairs_[k].i, j = pairs_[k].j;
-            if (shared[i]) {
-              live[2 * k] = 1;
-              hp[2 * k] = hi;
-            } else {
-              add(i, hi);
-            }
-            if (shared[j]) {
-              live[2 * k + 1] = 1;
-              hp[2 * k + 1] = hj;
-            } else {
-              add(j, hj);
-            }
-          },
-          [&](std::size_t k) {
-            if (shared[pairs_[k].i]) live[2 * k] = 0;
-            if (shared[pairs_[k].j]) live[2 * k + 1] = 0;
+          [&](std::size_t k, int32_t i, int32_t j, const Half& hi, const Half& hj) {
+            if (shared[i]) hp[2 * k] = hi;
+            else add(i, hi);
+            if (shared[j]) hp[2 * k + 1] = hj;
+            else add(j, hj);
           });
       if (bad != kNone) {
         bpp = std::min(bpp, bad);  // the first of this block; the lowest over the blocks counts
@@ -327,44 +317,45 @@ void System::compute_forces(int64_t step_index, const TeamPass* team) {
           bpw = std::min(bpw, int64_t(k));
           return;
         }
+        if (st != kOpen) continue;
         const int32_t i = wpairs_[k].i;
-        if (shared[i]) {
-          live[2 * np + k] = st == kOpen;
-          if (st == kOpen) hp[2 * np + k] = hi;
-        } else if (st == kOpen) {
-          add(i, hi);
-        }
+        if (shared[i]) hp[2 * np + k] = hi;
+        else add(i, hi);
       }
     };
     // (2) each shared member's sum of its records in the one-thread order (pairs, then walls,
-    // each in list order)
+    // each in list order); the record of a contact apart after this pass is skipped (not added
+    // as a zero, which would change the bits of a sum -0)
     const int32_t* __restrict off = inc_off_.data();
     const int32_t* __restrict inc = inc_.data();
+    const std::size_t npr = 2 * np;
     auto stage2 = [&](std::size_t s0, std::size_t s1) {
       for (std::size_t s = s0; s < s1; ++s) {
         const int32_t m = shared_[s];
-        double ax = 0, ay = 0, az = 0, bx = 0, by = 0, bz = 0;
+        Half sum{0, 0, 0, 0, 0, 0};
         for (int32_t q = off[m]; q < off[m + 1]; ++q) {
-          if (!live[inc[q]]) continue;  // the zero of an apart pair: leaves the sum's bits
-          const Half& r = hp[inc[q]];
-          ax += r.ax; ay += r.ay; az += r.az;
-          bx += r.bx; by += r.by; bz += r.bz;
+          const std::size_t r = std::size_t(inc[q]);
+          if (!(r < npr ? popen[r / 2] != 0 : wpairs_[r - npr].active)) continue;
+          const Half& rec = hp[r];
+          sum.ax += rec.ax; sum.ay += rec.ay; sum.az += rec.az;
+          sum.bx += rec.bx; sum.by += rec.by; sum.bz += rec.bz;
         }
-        const int32_t i = members_[m];
-        p_.ax[i] = ax; p_.ay[i] = ay; p_.az[i] = az;
-        p_.bx[i] = bx; p_.by[i] = by; p_.bz[i] = bz;
+        put(members_[m], sum);
       }
     };
-    const std::size_t ns = shared_.size();
-    // thread th of nt: its block, then (after the barrier) its share of the shared members
+    // thread th of nt: its block, then (after the barrier) the shared members among its
+    // particles; the time of each stage, not the wait, sets the balance of the next split
+    // (split_pass; stage 2 with the team's kicks)
     auto thread_part = [&](int th, auto&& barrier, int64_t& bpp, int64_t& bpw) {
       tev_[th].pp.clear();
       tev_[th].pw.clear();
       const double t0 = omp_get_wtime();
       stage1(th, tev_[th], bpp, bpw);
-      block_time_[th] += omp_get_wtime() - t0;  // the balance of the next split (split_pass)
+      block_time_[th] += omp_get_wtime() - t0;
       barrier();
-      stage2(ns * th / nt, ns * (th + 1) / nt);
+      const double t1 = omp_get_wtime();
+      stage2(std::size_t(scut_[th]), std::size_t(scut_[th + 1]));
+      if (team) kick_time_[th] += omp_get_wtime() - t1;
     };
     if (team) {
       thread_part(team->thread, [&] { team->barrier->wait(); }, team->bad_pp[team->thread],
@@ -384,14 +375,26 @@ void System::compute_forces(int64_t step_index, const TeamPass* team) {
           tev_[t].pw.clear();
           stage1(t, tev_[t], bad_pp, bad_pw);
         }
-        stage2(0, ns);
+        stage2(0, shared_.size());
       }
     }
   }
   forces_finish(step_index, nt, bad_pp, bad_pw);
 }
 
-void System::forces_finish(int64_t step_index, int nt, int64_t bad_pp, int64_t bad_pw) {
+void System::count_collisions(int nt, int32_t i0, int32_t i1) {
+  // the new contacts of a pass that passed, counted on the particles [i0, i1) alone: in a team
+  // each thread counts its own before its next drift, whose crossing records read them
+  for (int th = 0; th < nt; ++th)
+    for (const auto& [k, c] : tev_[th].pp) {
+      const int32_t i = pairs_[k].i, j = pairs_[k].j;
+      if (i >= i0 && i < i1) ++p_.ncoll[i];
+      if (j >= i0 && j < i1) ++p_.ncoll[j];
+    }
+}
+
+void System::forces_finish(int64_t step_index, int nt, int64_t bad_pp, int64_t bad_pw,
+                           bool counted) {
   if (nt > 1) {
     // a block's wall entries are those of its particles: the new wall contacts in list order
     std::vector<std::pair<int64_t, WallEvent>>& pw0 = tev_[0].pw;
@@ -405,8 +408,10 @@ void System::forces_finish(int64_t step_index, int nt, int64_t bad_pp, int64_t b
     for (const auto& [k, c] : tev_[th].pp) {
       if (k >= bad_pp) break;
       collisions.push_back(c);
-      ++p_.ncoll[pairs_[k].i];
-      ++p_.ncoll[pairs_[k].j];
+      if (!counted) {
+        ++p_.ncoll[pairs_[k].i];
+        ++p_.ncoll[pairs_[k].j];
+      }
       ++stats_.contacts_pp;
     }
   if (bad_pp != kNone) {

@@ -104,42 +104,85 @@ void System::build_incidence() {
   split_threads_ = 0;
 }
 
+namespace {
+
+// Each thread's share of the next split: in proportion to the rate (work per second) at which
+// it worked since the last one; equal shares while a thread has no measurement.
+std::vector<double> rate_shares(const std::vector<double>& work, const std::vector<double>& time,
+                                int nt) {
+  std::vector<double> share(nt, 1.0 / nt);
+  if (int(time.size()) != nt || int(work.size()) != nt) return share;
+  double sum = 0.0;
+  for (int t = 0; t < nt; ++t) {
+    if (!(time[t] > 0.0 && work[t] > 0.0)) return std::vector<double>(nt, 1.0 / nt);
+    share[t] = work[t] / time[t];
+    sum += share[t];
+  }
+  for (int t = 0; t < nt; ++t) share[t] /= sum;
+  return share;
+}
+
+// cut[t]: the first index of part t when the cumulative work cum (cum[0] = 0, ascending) is
+// cut into the shares
+template <class Index>
+void cut_by_shares(const std::vector<double>& cum, const std::vector<double>& share,
+                   std::vector<Index>& cut) {
+  const int nt = int(share.size());
+  const std::size_t n = cum.size() - 1;
+  cut.assign(nt + 1, Index(n));
+  cut[0] = 0;
+  double acc = 0.0;
+  for (int t = 1; t < nt; ++t) {
+    acc += share[t - 1];
+    const auto at = std::lower_bound(cum.begin(), cum.end(), cum[n] * acc);
+    const std::size_t k = std::size_t(at - cum.begin());
+    cut[t] = Index(std::clamp(k, std::size_t(cut[t - 1]), n));
+  }
+}
+
+}  // namespace
+
 void System::split_pass(int nt) {
   // Blocks of work in proportion to the rate each thread worked at since the last split
   // (equal shares at first), each cut back to the start of the run of its first pair's first
   // particle (pairs_ is sorted by i, then j): the pairs of a particle as the first of the two
-  // then lie in one block, the block of the particle. The work of a listed pair that touches
-  // (open) is that of the contact law; one apart costs its distance test, a small fraction
-  // (kApartWork). The rates also take in what the count misses (the slab at the floor has
-  // more wall contacts and denser contacts; a thread may share its core). The split does not
-  // change a bit of the results (every sum keeps the list order), only the balance.
+  // then lie in one block, the block of the particle. The work of a listed pair or wall entry
+  // that touches at the present positions is that of a contact; one apart costs its distance
+  // test, a small fraction (kApartWork). Touching, not open: after a rebuild from positions
+  // alone (a new bed, an import without history) no contact is open yet, and an estimate from
+  // the open flags would split by list length. A particle's wall entries count in the run of
+  // its pairs (they go to the block of the particle). The rates take in what the count misses
+  // (a thread may share its core). The split does not change a bit of the results (every sum
+  // keeps the list order), only the balance.
   constexpr double kApartWork = 0.2;
   const std::size_t np = pairs_.size(), nw = wpairs_.size();
   const int32_t n = int32_t(p_.size());
-  std::vector<double> work(np + 1, 0.0);
-  for (std::size_t k = 0; k < np; ++k) work[k + 1] = work[k] + (pair_open_[k] ? 1.0 : kApartWork);
-  std::vector<double> share(nt, 1.0 / nt);
-  if (int(block_time_.size()) == nt) {
-    double sum = 0.0;
-    for (int t = 0; t < nt; ++t) {
-      if (!(block_time_[t] > 0.0 && block_work_[t] > 0.0)) { sum = 0.0; break; }
-      share[t] = block_work_[t] / block_time_[t];
-      sum += share[t];
-    }
-    for (int t = 0; t < nt; ++t) share[t] = sum > 0.0 ? share[t] / sum : 1.0 / nt;
+  std::vector<double> wall_work(std::size_t(n) + 1, 0.0);  // by particle, then summed
+  for (const auto& e : wpairs_) {
+    const int32_t i = e.i;
+    const double gap = p_.rad[i] - walls_[e.w].distance({p_.px[i], p_.py[i], p_.pz[i]}, nullptr);
+    wall_work[std::size_t(i) + 1] += gap > 0.0 ? 1.0 : kApartWork;
   }
-  kcut_.assign(nt + 1, np);
+  for (int32_t i = 0; i < n; ++i) wall_work[std::size_t(i) + 1] += wall_work[std::size_t(i)];
+  std::vector<double> work(np + 1, 0.0);
+  int32_t lo = 0;  // the particles whose wall entries are not yet counted: from lo on
+  for (std::size_t k = 0; k < np; ++k) {
+    const int32_t i = pairs_[k].i, j = pairs_[k].j;
+    const double dx = p_.px[j] - p_.px[i], dy = p_.py[j] - p_.py[i], dz = p_.pz[j] - p_.pz[i];
+    const double rs = p_.rad[i] + p_.rad[j];
+    work[k + 1] = work[k] + (dx * dx + dy * dy + dz * dz < rs * rs ? 1.0 : kApartWork);
+    if (k + 1 == np || pairs_[k + 1].i != i) {  // a run's end: the walls up to the next run
+      const int32_t hi = k + 1 == np ? n : pairs_[k + 1].i;
+      work[k + 1] += wall_work[std::size_t(hi)] - wall_work[std::size_t(lo)];
+      lo = hi;
+    }
+  }
+  cut_by_shares(work, rate_shares(block_work_, block_time_, nt), kcut_);
   icut_.assign(nt + 1, n);
-  kcut_[0] = 0;
   icut_[0] = 0;
-  double cum = 0.0;
   for (int t = 1; t < nt; ++t) {
-    cum += share[t - 1];
-    const double target = work[np] * cum;
-    std::size_t k = std::size_t(std::lower_bound(work.begin(), work.end(), target) - work.begin());
-    k = std::clamp(k, kcut_[t - 1], np);
+    std::size_t& k = kcut_[t];
     while (k > kcut_[t - 1] && k < np && pairs_[k - 1].i == pairs_[k].i) --k;
-    kcut_[t] = k;
     icut_[t] = k < np ? pairs_[k].i : n;
   }
   mcut_.resize(nt + 1);
@@ -153,6 +196,32 @@ void System::split_pass(int nt) {
   shared_.clear();
   for (std::size_t m = 0; m < members_.size(); ++m)
     if (is_shared_[members_[m]]) shared_.push_back(int32_t(m));
+  // The particles of each thread in the second part of a team step (team_steps): the sums of
+  // its shared ones (stage 2), the kick and the next drift. They need not be its block's: every
+  // sum but a shared particle's is done before the barrier between the stages, and the thread
+  // that kicks a shared particle sums it. So they are cut apart, by their own rates, to balance
+  // that part on its own (a block's work is balanced with its first stage: one cut for both
+  // would leave each thread waiting at one of the two barriers). The work of a particle's kick
+  // and drift is the unit; a shared particle adds kRecordWork per record it sums.
+  constexpr double kRecordWork = 3.0;
+  std::vector<double> pwork(std::size_t(n) + 1, 0.0);
+  for (int32_t i = 0; i < n; ++i) pwork[std::size_t(i) + 1] = 1.0;
+  for (const int32_t m : shared_)
+    pwork[std::size_t(members_[m]) + 1] += kRecordWork * (inc_off_[m + 1] - inc_off_[m]);
+  for (int32_t i = 0; i < n; ++i) pwork[std::size_t(i) + 1] += pwork[std::size_t(i)];
+  cut_by_shares(pwork, rate_shares(kick_work_, kick_time_, nt), pcut_);
+  pmcut_.resize(nt + 1);
+  scut_.resize(nt + 1);
+  auto first_at_least = [](const std::vector<int32_t>& v, int32_t x) {
+    return int32_t(std::lower_bound(v.begin(), v.end(), x) - v.begin());
+  };
+  for (int t = 0; t <= nt; ++t) {
+    pmcut_[t] = first_at_least(members_, pcut_[t]);
+    scut_[t] = first_at_least(shared_, pmcut_[t]);
+  }
+  kick_work_.assign(nt, 0.0);
+  for (int t = 0; t < nt; ++t) kick_work_[t] = pwork[pcut_[t + 1]] - pwork[pcut_[t]];
+  kick_time_.assign(nt, 0.0);
   // wall entries by the block of their particle, in list order within a block
   auto block = [&](int32_t i) {
     return int(std::upper_bound(icut_.begin() + 1, icut_.end() - 1, i) - (icut_.begin() + 1));

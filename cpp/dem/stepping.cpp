@@ -242,17 +242,16 @@ void System::kick_spin_range(std::size_t m0, std::size_t m1, bool twice) {
 template <LawKind L>
 int64_t System::team_steps(int64_t s0, int64_t n, bool& whole, bool& drifted) {
   // Steps s0.. of the interval in one parallel region whose threads stay together from step
-  // to step, meeting at a SpinBarrier three times a step: after the drift (the list check
-  // needs every displacement, the forces every position), between the force pass's two
-  // stages, and after it (the kick needs every sum). A thread's particles and members are
-  // those of the one-region-per-phase steps (the same static partition), so the kick of one
-  // step and the drift of the next need no barrier (without planes they are one pass), and
-  // every result is the same bits.
+  // to step, meeting at a SpinBarrier twice a step: after the drift (the list check needs
+  // every displacement, the forces every position) and between the force pass's two stages.
+  // A thread keeps the same particles and members (split_pass) in every step: once its stage
+  // (2) is done, their sums are complete (compute_forces), so it kicks them without waiting
+  // for the others, and the kick of one step and the drift of the next need no barrier either
+  // (without planes they are one pass). Every result is the same bits as on one thread.
   // Returns the step at which the team stopped: n, or one whose drift is done (drifted) and
   // whose list must be rebuilt. An overlap over the limit throws, after the region, as the
   // pass on its own would. whole: false when the runtime gave fewer threads (nothing done).
   const int nt = omp_get_max_threads();
-  const std::size_t n_p = p_.size(), nm = members_.size();
   forces_prepare(nt);
   if (int(tbuf_.size()) < nt) tbuf_.resize(nt);
   SpinBarrier barrier(nt);
@@ -269,16 +268,18 @@ int64_t System::team_steps(int64_t s0, int64_t n, bool& whole, bool& drifted) {
     if (omp_get_num_threads() != nt) {
       if (th == 0) whole = false;
     } else {
-      const std::size_t i0 = n_p * th / nt, i1 = n_p * (th + 1) / nt;
-      const std::size_t m0 = nm * th / nt, m1 = nm * (th + 1) / nt;
+      const std::size_t i0 = std::size_t(pcut_[th]), i1 = std::size_t(pcut_[th + 1]);
+      const std::size_t m0 = std::size_t(pmcut_[th]), m1 = std::size_t(pmcut_[th + 1]);
       const TeamPass pass{th, nt, &barrier, bad_pp.data(), bad_pw.data()};
       double d = disp0;  // each thread's copy of disp_ (the same bits on every thread)
       bool half_done = false;  // this step's first half done with the last step's kick
       for (int64_t s = s0; s < n; ++s) {
         const int64_t idx = step_ + s;
         if (!half_done) {
+          const double t0 = omp_get_wtime();
           vmax2[th] = kick_drift_range(i0, i1, idx, tbuf_[th]);
           kick_spin_range(m0, m1);
+          kick_time_[th] += omp_get_wtime() - t0;
         }
         barrier.wait();
         double v2 = 0.0;
@@ -290,15 +291,18 @@ int64_t System::team_steps(int64_t s0, int64_t n, bool& whole, bool& drifted) {
         }
         if (th == 0) merge_thread_crossings();  // (the others' next writes come after a barrier)
         bad_pp[th] = bad_pw[th] = kNone;
-        compute_forces<L>(idx, &pass);
-        barrier.wait();
+        compute_forces<L>(idx, &pass);  // (its barrier orders every write of stage (1))
         const int64_t bpp = *std::min_element(bad_pp.begin(), bad_pp.end());
         const int64_t bpw = *std::min_element(bad_pw.begin(), bad_pw.end());
         if (bpp != kNone || bpw != kNone) {
           if (th == 0) { stop = s; disp = d; failed = true; }
           break;
         }
-        if (th == 0) forces_finish(idx, nt, kNone, kNone);  // (events: only thread 0's)
+        const double t1 = omp_get_wtime();  // (the balance of the next split, as its stage 2)
+        // the events by thread 0 alone; the collision counters by each thread on its own
+        // particles, before its drift reads them
+        if (th == 0) forces_finish(idx, nt, kNone, kNone, true);
+        count_collisions(nt, int32_t(i0), int32_t(i1));
         // the kick, fused with the next step's first half where no plane records crossings
         // (its test reads the velocity between the two)
         half_done = fuse && s + 1 < n;
@@ -309,6 +313,7 @@ int64_t System::team_steps(int64_t s0, int64_t n, bool& whole, bool& drifted) {
           kick_range(i0, i1);
           kick_spin_range(m0, m1);
         }
+        kick_time_[th] += omp_get_wtime() - t1;
         if (th == 0 && s + 1 == n) disp = d;
       }
     }

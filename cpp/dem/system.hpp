@@ -206,7 +206,10 @@ class System {
     return pairs_.size() + wpairs_.size() > 4096 ? omp_get_max_threads() : 1;
   }
   void forces_prepare(int nt);
-  void forces_finish(int64_t step_index, int nt, int64_t bad_pp, int64_t bad_pw);
+  // counted: false when the particles' collision counters were counted by count_collisions
+  void forces_finish(int64_t step_index, int nt, int64_t bad_pp, int64_t bad_pw,
+                     bool counted = false);
+  void count_collisions(int nt, int32_t i0, int32_t i1);
   // the threads of the kicks and drifts: several above 8192 particles
   int particle_threads() const { return p_.size() > 8192 ? omp_get_max_threads() : 1; }
   template <LawKind L>
@@ -307,22 +310,25 @@ class System {
     double ax, ay, az, bx, by, bz;  // [m/s^2], [rad/s^2]
   };
   std::vector<Half> half_;
-  std::vector<uint8_t> live_;  // per record: written by an open contact in this pass
   std::vector<int32_t> inc_off_, inc_, midx_;
   bool inc_valid_ = false;  // inc_ matches the current lists (reset by refresh_members)
   // The split of the pass among threads (forces.cpp, split_pass): block t takes the pairs
   // [kcut_[t], kcut_[t+1]) (whole runs of one first particle), the particles
   // [icut_[t], icut_[t+1]), their members [mcut_[t], mcut_[t+1]) and their wall entries; a
   // particle that gets a contact from another block's pairs is shared (is_shared_; its records
-  // are summed in stage 2, shared_: its member index).
+  // are summed in stage 2, shared_: its member index, ascending). In a team step, thread t
+  // then sums the shared particles among [pcut_[t], pcut_[t+1]) (shared_[scut_[t] ..
+  // scut_[t+1])) and kicks and drifts those particles and their members [pmcut_[t],
+  // pmcut_[t+1]).
   std::vector<std::size_t> kcut_;
-  std::vector<int32_t> icut_, mcut_, shared_;
+  std::vector<int32_t> icut_, mcut_, shared_, pcut_, pmcut_, scut_;
   std::vector<int32_t> wsplit_, woff_;  // wall entries by block: wsplit_[woff_[t] .. woff_[t+1])
   std::vector<uint8_t> is_shared_;  // per particle
   int split_threads_ = 0;           // the thread count of the split (0: none)
   // per block since the split: the work given to it (split_pass's units) and the wall time
-  // its first stage took [s]; the next split gives each block work in proportion to its rate
-  std::vector<double> block_work_, block_time_;
+  // its first stage took [s]; the next split gives each block work in proportion to its rate;
+  // the same for each thread's particles in the team steps' second part
+  std::vector<double> block_work_, block_time_, kick_work_, kick_time_;
   struct ThreadEvents {
     std::vector<std::pair<int64_t, CollisionEvent>> pp;  // (pair index, event)
     std::vector<std::pair<int64_t, WallEvent>> pw;

@@ -232,3 +232,28 @@ def test_overlap_limit_reported_within_the_team():
         core_common.set_threads(DEFAULT_THREADS)
     assert msgs[0] == msgs[1] and "overlap with particle" in msgs[0]
     assert np.array_equal(states[0], states[1])
+
+
+def test_recording_planes_within_the_team_same_bits_on_one_two_three_threads():
+    """With recording planes the team's kick and the next drift are two passes (the crossing
+    test reads the velocity between them), each thread on its own share of the particles, cut
+    apart from its block of the force pass: 1, 2 and 3 threads give the same bits per particle
+    id and the same crossings in the same order, through list rebuilds (a plane through three
+    lattice layers, which their particles cross back and forth)."""
+    r = 37.5e-6
+    layers = (np.array([5, 11, 16]) * 2.0 * r * (1.0 - 0.002) + r).tolist()
+    out, cross = {}, {}
+    for threads in (1, 2, 3):
+        s = lattice_bed(threads, skin=2e-7)
+        s.set_planes(layers)
+        s.advance_steps(240, multirate=False)
+        assert s.stats()["rebuilds"] >= 4
+        out[threads] = by_id(s)
+        cross[threads] = s.crossings()
+    core_common.set_threads(DEFAULT_THREADS)
+    assert len(cross[1]["time"]) > 100
+    for key in (2, 3):
+        for k, a in out[1].items():
+            assert np.array_equal(a, out[key][k]), (key, k)
+        for k, a in cross[1].items():
+            assert np.array_equal(a, cross[key][k]), (key, k)
