@@ -297,14 +297,24 @@ void System::compute_forces(int64_t step_index, const TeamPass* team) {
     // one-thread pass does; a contact with a shared particle writes its record instead.
     auto stage1 = [&](int t, ThreadEvents& ev, int64_t& bpp, int64_t& bpw) {
       for (int32_t m = mcut_[t]; m < mcut_[t + 1]; ++m) put(members_[m], Half{});
-      const int64_t bad = pair_range(
-          kcut_[t], kcut_[t + 1], ev,
-          [&](std::size_t k, int32_t i, int32_t j, const Half& hi, const Half& hj) {
-            if (shared[i]) hp[2 * k] = hi;
-            else add(i, hi);
-            if (shared[j]) hp[2 * k + 1] = hj;
-            else add(j, hj);
-          });
+      int64_t bad = kNone;
+      for (int32_t g = seg_off_[t]; g < seg_off_[t + 1] && bad == kNone; ++g) {
+        const Segment& seg = segs_[g];
+        if (seg.shared)
+          bad = pair_range(seg.k0, seg.k1, ev,
+                           [&](std::size_t k, int32_t i, int32_t j, const Half& hi, const Half& hj) {
+                             if (shared[i]) hp[2 * k] = hi;
+                             else add(i, hi);
+                             if (shared[j]) hp[2 * k + 1] = hj;
+                             else add(j, hj);
+                           });
+        else
+          bad = pair_range(seg.k0, seg.k1, ev,
+                           [&](std::size_t, int32_t i, int32_t j, const Half& hi, const Half& hj) {
+                             add(i, hi);
+                             add(j, hj);
+                           });
+      }
       if (bad != kNone) {
         bpp = std::min(bpp, bad);  // the first of this block; the lowest over the blocks counts
         return;

@@ -196,6 +196,31 @@ void System::split_pass(int nt) {
   shared_.clear();
   for (std::size_t m = 0; m < members_.size(); ++m)
     if (is_shared_[members_[m]]) shared_.push_back(int32_t(m));
+  // Each block's runs in segments with and without a shared particle; a stretch without
+  // shorter than kMinPlain entries joins the segments around it (a segment ends the pass's
+  // batch of 128, so one of a few entries would cost more than the test it saves).
+  constexpr std::size_t kMinPlain = 1024;
+  segs_.clear();
+  seg_off_.assign(nt + 1, 0);
+  for (int t = 0; t < nt; ++t) {
+    std::vector<Segment> raw;
+    for (std::size_t k = kcut_[t]; k < kcut_[t + 1];) {
+      std::size_t e = k;
+      bool sh = is_shared_[pairs_[k].i] != 0;
+      for (; e < kcut_[t + 1] && pairs_[e].i == pairs_[k].i; ++e) sh = sh || is_shared_[pairs_[e].j];
+      if (!raw.empty() && raw.back().shared == sh) raw.back().k1 = e;
+      else raw.push_back({k, e, sh});
+      k = e;
+    }
+    for (Segment& g : raw)
+      if (!g.shared && g.k1 - g.k0 < kMinPlain && raw.size() > 1) g.shared = true;
+    const std::size_t first = segs_.size();
+    for (const Segment& g : raw) {
+      if (segs_.size() > first && segs_.back().shared == g.shared) segs_.back().k1 = g.k1;
+      else segs_.push_back(g);
+    }
+    seg_off_[t + 1] = int32_t(segs_.size());
+  }
   // The particles of each thread in the second part of a team step (team_steps): the sums of
   // its shared ones (stage 2), the kick and the next drift. They need not be its block's: every
   // sum but a shared particle's is done before the barrier between the stages, and the thread

@@ -324,6 +324,14 @@ class System {
   std::vector<int32_t> icut_, mcut_, shared_, pcut_, pmcut_, scut_;
   std::vector<int32_t> wsplit_, woff_;  // wall entries by block: wsplit_[woff_[t] .. woff_[t+1])
   std::vector<uint8_t> is_shared_;  // per particle
+  // block t's pairs in segments segs_[seg_off_[t] .. seg_off_[t+1]) of whole runs, in list
+  // order: those of a segment without shared particles add at once, as on one thread
+  struct Segment {
+    std::size_t k0, k1;
+    bool shared;
+  };
+  std::vector<Segment> segs_;
+  std::vector<int32_t> seg_off_;
   int split_threads_ = 0;           // the thread count of the split (0: none)
   // per block since the split: the work given to it (split_pass's units) and the wall time
   // its first stage took [s]; the next split gives each block work in proportion to its rate;
