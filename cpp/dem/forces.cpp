@@ -272,17 +272,18 @@ void System::compute_forces(int64_t step_index, const TeamPass* team) {
     ax[i] = r.ax; ay[i] = r.ay; az[i] = r.az;
     bx[i] = r.bx; by[i] = r.by; bz[i] = r.bz;
   };
+  // an open pair's two records added at once (pair_range's open callback)
+  auto add_both = [&add](std::size_t, int32_t i, int32_t j, const Half& hi, const Half& hj) {
+    add(i, hi);
+    add(j, hj);
+  };
 
   if (nt == 1) {
     ThreadEvents& ev = tev_[0];
     ev.pp.clear();
     ev.pw.clear();
     for (const int32_t i : members_) put(i, Half{});
-    bad_pp = pair_range(0, np, ev, [&](std::size_t, int32_t i, int32_t j, const Half& hi,
-                                       const Half& hj) {
-      add(i, hi);
-      add(j, hj);
-    });
+    bad_pp = pair_range(0, np, ev, add_both);
     Half hi;
     for (std::size_t k = 0; k < nw && bad_pp == kNone; ++k) {
       const int st = wall(k, ev, hi);
@@ -309,11 +310,7 @@ void System::compute_forces(int64_t step_index, const TeamPass* team) {
                              else add(j, hj);
                            });
         else
-          bad = pair_range(seg.k0, seg.k1, ev,
-                           [&](std::size_t, int32_t i, int32_t j, const Half& hi, const Half& hj) {
-                             add(i, hi);
-                             add(j, hj);
-                           });
+          bad = pair_range(seg.k0, seg.k1, ev, add_both);
       }
       if (bad != kNone) {
         bpp = std::min(bpp, bad);  // the first of this block; the lowest over the blocks counts

@@ -185,9 +185,11 @@ void System::split_pass(int nt) {
     while (k > kcut_[t - 1] && k < np && pairs_[k - 1].i == pairs_[k].i) --k;
     icut_[t] = k < np ? pairs_[k].i : n;
   }
+  auto first_at_least = [](const std::vector<int32_t>& v, int32_t x) {
+    return int32_t(std::lower_bound(v.begin(), v.end(), x) - v.begin());
+  };
   mcut_.resize(nt + 1);
-  for (int t = 0; t <= nt; ++t)
-    mcut_[t] = int32_t(std::lower_bound(members_.begin(), members_.end(), icut_[t]) - members_.begin());
+  for (int t = 0; t <= nt; ++t) mcut_[t] = first_at_least(members_, icut_[t]);
   // shared: the second particle of a pair in a block before its own
   is_shared_.assign(p_.size(), 0);
   for (int t = 0; t < nt; ++t)
@@ -237,9 +239,6 @@ void System::split_pass(int nt) {
   cut_by_shares(pwork, rate_shares(kick_work_, kick_time_, nt), pcut_);
   pmcut_.resize(nt + 1);
   scut_.resize(nt + 1);
-  auto first_at_least = [](const std::vector<int32_t>& v, int32_t x) {
-    return int32_t(std::lower_bound(v.begin(), v.end(), x) - v.begin());
-  };
   for (int t = 0; t <= nt; ++t) {
     pmcut_[t] = first_at_least(members_, pcut_[t]);
     scut_[t] = first_at_least(shared_, pmcut_[t]);
