@@ -12,7 +12,7 @@ its results: the script stops if two instruction-set builds of one revision diff
 whether the two revisions give the same bits (they do unless the arithmetic was changed).
 
     .venv/bin/python benchmarks/coupling/isa_exchange.py [--reference d03c92e] [--passes 2]
-        [--out benchmarks/coupling/results/exchange_isa.json]
+        [--out benchmarks/coupling/results/exchange_isa.json] [--table-from RECORD.json]
 
 Prints a Markdown table (ns per particle) and writes the JSON record.
 """
@@ -100,7 +100,11 @@ def main() -> None:
     ap.add_argument("--threads", default="1,2")
     ap.add_argument("--cxx", default=os.environ.get("CXX", "g++"))
     ap.add_argument("--out", type=Path, default=ROOT / "benchmarks/coupling/results/exchange_isa.json")
+    ap.add_argument("--table-from", type=Path, default=None, help="only print the tables of this JSON record")
     a = ap.parse_args()
+    if a.table_from is not None:
+        print(table(json.loads(a.table_from.read_text())))
+        return
     flags = cpu_flags()
     isas = ["baseline", "avx2"] + (["avx512"] if "avx512f" in flags else [])
     record = {
@@ -152,32 +156,35 @@ def main() -> None:
 
 
 def table(rec: dict) -> str:
-    """Markdown: per set, Stokes and SN exchange and the ratios."""
-    best = "avx512" if "avx512" in rec["isas"] else "avx2"
+    """Markdown: per set and path, Stokes and SN exchange and their ratio; then per kernel new / ref
+    on each path and the best path against the baseline path."""
+    paths = list(rec["isas"])[::-1]  # the widest first
+    best = paths[0]
     lines = [
         f"| threads | layout | particles | build | exchange Stokes | exchange SN | SN / Stokes | "
         f"SN + gradient | deposit cell + clear | driver step |",
         "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for e in rec["results"]:
-        for name in [f"new-{best}", "new-baseline", f"ref-{best}", "ref-baseline"]:
+        for name in [f"{rev}-{p}" for p in paths for rev in ("new", "ref")]:
             ns = e["ns"][name]
             st, sn = ns["exchange_stokes_ns"], ns["exchange_schiller_naumann_ns"]
             lines.append(
                 f"| {e['threads']} | {e['layout']} | {e['particles']} | {name} | {st:.1f} | {sn:.1f} | "
                 f"{sn / st:.2f} | {ns['exchange_schiller_naumann_gradient_ns']:.1f} | "
                 f"{ns['deposit_cell_plus_clear_ns']:.1f} | {ns['driver_step_ns']:.1f} |")
-    lines += ["", "| threads | layout | particles | kernel | new / ref (best path) | best / baseline (new) | "
-              "best / baseline (ref) |", "|---|---|---|---|---|---|---|"]
+    lines += ["", "| threads | layout | particles | kernel | "
+              + " | ".join(f"new / ref ({p})" for p in paths)
+              + f" | {best} / baseline (new) | {best} / baseline (ref) |",
+              "|---|---|---|---|" + "---|" * (len(paths) + 2)]
     for e in rec["results"]:
         for m in ("exchange_stokes_ns", "exchange_schiller_naumann_ns", "exchange_schiller_naumann_gradient_ns",
                   "block_passes_schiller_naumann_ns", "deposit_cell_plus_clear_ns", "driver_step_ns"):
             ns = e["ns"]
-            lines.append(
-                f"| {e['threads']} | {e['layout']} | {e['particles']} | {m[:-3]} | "
-                f"{ns[f'ref-{best}'][m] / ns[f'new-{best}'][m]:.2f}x faster | "
-                f"{ns['new-baseline'][m] / ns[f'new-{best}'][m]:.2f}x faster | "
-                f"{ns['ref-baseline'][m] / ns[f'ref-{best}'][m]:.2f}x faster |")
+            cells = [f"{ns[f'ref-{p}'][m] / ns[f'new-{p}'][m]:.2f}x faster" for p in paths]
+            cells += [f"{ns['new-baseline'][m] / ns[f'new-{best}'][m]:.2f}x faster",
+                      f"{ns['ref-baseline'][m] / ns[f'ref-{best}'][m]:.2f}x faster"]
+            lines.append(f"| {e['threads']} | {e['layout']} | {e['particles']} | {m[:-3]} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
 

@@ -45,11 +45,12 @@
 // (exchange_uniform_range); on graded axes and for the gradient it goes in passes over
 // structure-of-arrays scratch: per axis the cell and the 1-D stencils (lookup table and one face
 // comparison; ghost rules as selects), then per velocity component the 8 corner loads and the
-// weighted sum (the same interpolant to round-off). Then Re_p, the drag law and the force in one loop without
-// calls (the powers by `pow_positive`, drag_laws.hpp: glibc's scalar pow() does not vectorise). The velocity gradient is a separate instantiation (no drag law uses it). No
-// allocation per exchange; the deposit keeps its scratch between calls and prefetches the cells
-// it will add into. Every particle's arithmetic is the same whatever its block, lane or thread,
-// so the results are bit-identical for any thread count.
+// weighted sum (the same interpolant to round-off). Then Re_p, the drag law and the force in three
+// short loops without calls (drag_rows; the powers by `pow_positive`, drag_laws.hpp: glibc's
+// scalar pow() does not vectorise). The velocity gradient is a separate instantiation (no drag
+// law uses it). No allocation per exchange; the deposit keeps its scratch between calls and
+// prefetches the cells it will add into. Every particle's arithmetic is the same whatever its
+// block, lane or thread, so the results are bit-identical for any thread count.
 #pragma once
 
 #include <algorithm>
@@ -581,9 +582,9 @@ inline void interp_block(const View3& f, const AxisBlock S[3], std::size_t nb, d
   }
 }
 
-// Re_p, the drag law and the force for nb particles of a block, from the gas velocity at their
-// centres (uf0, uf1, uf2), their velocities vp (stride 3) and diameters d; one loop without calls
-// or branches (vectorised). Returns the number of particles with a non-finite force.
+// Re_p, the drag law and the force for nb <= kBlock particles of a block, from the gas velocity
+// at their centres (uf0, uf1, uf2), their velocities vp (stride 3) and diameters d; loops without
+// calls or branches (vectorised). Returns the number of particles with a non-finite force.
 template <DragLaw law>
 inline std::size_t drag_rows(const double* __restrict uf0, const double* __restrict uf1,
                              const double* __restrict uf2, const double* __restrict vp,
@@ -592,17 +593,28 @@ inline std::size_t drag_rows(const double* __restrict uf0, const double* __restr
   const double kmu = 3.0 * std::numbers::pi * mu;
   const double rho_mu = rho_f / mu;  // [s/m^2] one division per call, not one per particle
   std::size_t bad = 0;
+  // Re_p, then the law, then the forces: three short loops. The law's dependency chain (a
+  // division and two polynomials of Schiller-Naumann's power) is long; in one loop with the rest
+  // too few particles' chains were in flight at once to hide it (the same arithmetic either way).
+  alignas(64) double rel[3][kBlock];  // [m/s] u_f - u_p
   for (std::size_t b = 0; b < nb; ++b) {
     const double rx = uf0[b] - vp[3 * b], ry = uf1[b] - vp[3 * b + 1], rz = uf2[b] - vp[3 * b + 2];
+    rel[0][b] = rx;
+    rel[1][b] = ry;
+    rel[2][b] = rz;
     // Re_p = rho_f |u_f - u_p| d / mu (DESIGN section 5), computed once, used by the law.
-    const double re = rho_mu * std::sqrt(rx * rx + ry * ry + rz * rz) * d[b];
+    reo[b] = rho_mu * std::sqrt(rx * rx + ry * ry + rz * rz) * d[b];
+  }
+  alignas(64) double fac[kBlock];  // [-] f(Re_p)
+  for (std::size_t b = 0; b < nb; ++b) fac[b] = drag_factor_t<law>(reo[b]);
+  for (std::size_t b = 0; b < nb; ++b) {
+    const double rx = rel[0][b], ry = rel[1][b], rz = rel[2][b];
     // F = 3 pi mu d (u_f - u_p) f(Re_p) (paper eq. 3 times the law's correction).
-    const double k = kmu * d[b] * drag_factor_t<law>(re);
+    const double k = kmu * d[b] * fac[b];
     const double fx = k * rx, fy = k * ry, fz = k * rz;
     f[3 * b] = fx;
     f[3 * b + 1] = fy;
     f[3 * b + 2] = fz;
-    reo[b] = re;
     constexpr double big = 1.7976931348623157e308;  // |x| <= DBL_MAX is false for NaN and inf
     bad += static_cast<std::size_t>(!(std::fabs(fx) <= big) | !(std::fabs(fy) <= big) |
                                     !(std::fabs(fz) <= big));
@@ -611,8 +623,7 @@ inline std::size_t drag_rows(const double* __restrict uf0, const double* __restr
 }
 
 // One block [q0, q1) of the exchange: stencils per axis, the three components, then Re_p, the
-// drag law and the force in one loop without calls or branches (vectorised). Returns the number
-// of particles with a non-finite force.
+// drag law and the force (drag_rows). Returns the number of particles with a non-finite force.
 template <DragLaw law, bool grad>
 inline std::size_t exchange_block(const Mesh& mesh, const View3& u, const View3& v,
                                   const View3& w, std::size_t q0, std::size_t q1,
