@@ -7,7 +7,9 @@ six times with the flags of the coupling module (`-O3 -ffp-contract=off -fno-mat
 each for the baseline (`-march=x86-64`, SSE2), AVX2 (`-march=x86-64-v3`) and, where the CPU has
 it, AVX-512 (`-march=x86-64-v4`) instruction sets. Then runs them alternately, several passes, on
 the default grid for a stream and a random layout, on 1 thread (thread CPU time) and 2 threads
-(wall time), and keeps each binary's best figure per pass set. Every binary prints a hash of all
+(wall time), and keeps each binary's best figure per pass set, beside the medians over the passes
+of two ratios taken within a pass (SN / Stokes of one run, ref / new of two runs next to each
+other), which a drift of a shared machine's speed moves less. Every binary prints a hash of all
 its results: the script stops if two instruction-set builds of one revision differ, and reports
 whether the two revisions give the same bits (they do unless the arithmetic was changed).
 
@@ -23,6 +25,7 @@ import argparse
 import json
 import os
 import platform
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -127,11 +130,15 @@ def main() -> None:
             clock = "cpu" if threads == 1 else "wall"
             for layout, n in SETS:
                 best: dict[str, dict] = {}
-                for _ in range(a.passes):
-                    for name, path in bins.items():
+                runs: dict[str, list[dict]] = {name: [] for name in bins}
+                for k in range(a.passes):
+                    # every other pass in the reverse order: a drift of the machine's speed within
+                    # a pass does not favour one build
+                    for name, path in (list(bins.items()) if k % 2 == 0 else list(bins.items())[::-1]):
                         out = subprocess.run([str(path), str(n), layout, clock], env=env, check=True,
                                              capture_output=True, text=True).stdout
                         r = json.loads(out)
+                        runs[name].append(dict(r))
                         b = best.setdefault(name, r)
                         for m in METRICS:
                             b[m] = min(b[m], r[m])
@@ -143,7 +150,16 @@ def main() -> None:
                 entry = {"threads": threads, "clock": clock, "layout": layout, "particles": n,
                          "load": load(), "same_bits_all_builds": len(set(hashes.values())) == 1,
                          "same_bits_across_isas": per_rev, "bits": hashes,
-                         "ns": {name: {m: r[m] for m in METRICS} for name, r in best.items()}}
+                         "ns": {name: {m: r[m] for m in METRICS} for name, r in best.items()},
+                         # medians over the passes of ratios taken within one pass: SN / Stokes of
+                         # each run (the two kernels timed one after the other in one process), and
+                         # ref / new of each kernel and path (two runs next to each other)
+                         "median_sn_over_stokes": {
+                             name: statistics.median(r["exchange_schiller_naumann_ns"] / r["exchange_stokes_ns"]
+                                                     for r in rs) for name, rs in runs.items()},
+                         "median_ref_over_new": {
+                             isa: {m: statistics.median(f[m] / g[m] for f, g in zip(runs[f"ref-{isa}"], runs[f"new-{isa}"]))
+                                   for m in METRICS} for isa in isas}}
                 record["results"].append(entry)
                 print(json.dumps({k: entry[k] for k in ("threads", "layout", "particles", "load",
                                                         "same_bits_all_builds", "same_bits_across_isas")}),
@@ -162,28 +178,34 @@ def table(rec: dict) -> str:
     best = paths[0]
     lines = [
         f"| threads | layout | particles | build | exchange Stokes | exchange SN | SN / Stokes | "
-        f"SN + gradient | deposit cell + clear | driver step |",
-        "|---|---|---|---|---|---|---|---|---|---|",
+        f"SN / Stokes (median within runs) | SN + gradient | deposit cell + clear | driver step |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for e in rec["results"]:
         for name in [f"{rev}-{p}" for p in paths for rev in ("new", "ref")]:
             ns = e["ns"][name]
             st, sn = ns["exchange_stokes_ns"], ns["exchange_schiller_naumann_ns"]
+            med = e.get("median_sn_over_stokes", {}).get(name)
             lines.append(
                 f"| {e['threads']} | {e['layout']} | {e['particles']} | {name} | {st:.1f} | {sn:.1f} | "
-                f"{sn / st:.2f} | {ns['exchange_schiller_naumann_gradient_ns']:.1f} | "
+                f"{sn / st:.2f} | {'-' if med is None else f'{med:.2f}'} | "
+                f"{ns['exchange_schiller_naumann_gradient_ns']:.1f} | "
                 f"{ns['deposit_cell_plus_clear_ns']:.1f} | {ns['driver_step_ns']:.1f} |")
-    lines += ["", "| threads | layout | particles | kernel | "
-              + " | ".join(f"new / ref ({p})" for p in paths)
-              + f" | {best} / baseline (new) | {best} / baseline (ref) |",
+    lines += ["", "ref time / new time, best against best (in brackets: the median over the passes of "
+              "the ratio within a pass); above 1: the new build is faster.", "",
+              "| threads | layout | particles | kernel | "
+              + " | ".join(f"ref / new ({p})" for p in paths)
+              + f" | baseline / {best} (new) | baseline / {best} (ref) |",
               "|---|---|---|---|" + "---|" * (len(paths) + 2)]
     for e in rec["results"]:
         for m in ("exchange_stokes_ns", "exchange_schiller_naumann_ns", "exchange_schiller_naumann_gradient_ns",
                   "block_passes_schiller_naumann_ns", "deposit_cell_plus_clear_ns", "driver_step_ns"):
             ns = e["ns"]
-            cells = [f"{ns[f'ref-{p}'][m] / ns[f'new-{p}'][m]:.2f}x faster" for p in paths]
-            cells += [f"{ns['new-baseline'][m] / ns[f'new-{best}'][m]:.2f}x faster",
-                      f"{ns['ref-baseline'][m] / ns[f'ref-{best}'][m]:.2f}x faster"]
+            within = e.get("median_ref_over_new")
+            cells = [f"{ns[f'ref-{p}'][m] / ns[f'new-{p}'][m]:.2f}x"
+                     + ("" if within is None else f" ({within[p][m]:.2f}x)") for p in paths]
+            cells += [f"{ns['new-baseline'][m] / ns[f'new-{best}'][m]:.2f}x",
+                      f"{ns['ref-baseline'][m] / ns[f'ref-{best}'][m]:.2f}x"]
             lines.append(f"| {e['threads']} | {e['layout']} | {e['particles']} | {m[:-3]} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
