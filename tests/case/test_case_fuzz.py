@@ -73,6 +73,10 @@ values = st.recursive(
 def _mutate(doc, op, path, value, junk_key):
     parent = _get(doc, path[:-1]) if path else doc
     key = path[-1] if path else None
+    if isinstance(parent, dict) and key is not None and not isinstance(key, str):
+        # a list index into what an earlier mutation made a table: a TOML table has only string
+        # keys, so there is no such file to write
+        raise KeyError(key)
     if op == "drop" and path:
         del parent[key]
     elif op == "replace" and path:
