@@ -206,7 +206,8 @@ class System {
     return pairs_.size() + wpairs_.size() > 4096 ? omp_get_max_threads() : 1;
   }
   void forces_prepare(int nt);
-  // counted: false when the particles' collision counters were counted by count_collisions
+  // counted: true when the particles' collision counters were already counted (count_collisions,
+  // by each thread of a team on its own particles); the wall counters are always counted here
   void forces_finish(int64_t step_index, int nt, int64_t bad_pp, int64_t bad_pw,
                      bool counted = false);
   void count_collisions(int nt, int32_t i0, int32_t i1);
