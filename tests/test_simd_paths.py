@@ -1,8 +1,8 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
 """The per-instruction-set builds of the core: every path this CPU runs gives the same bits on a
 short coupled run and on a dense DEM bed, the baseline modules carry no AVX instruction (and the avx2 ones no AVX-512),
-a bad POWDERSTREAM_SIMD is a clear error, and the OpenMP wait policy defaults to PASSIVE unless
-the user set one. Each check runs in a subprocess: a process imports one path only."""
+a bad POWDERSTREAM_SIMD is a clear error, and the OpenMP wait defaults to the package's bounded
+spin unless the user set a policy or a spin count. Each check runs in a subprocess: a process imports one path only."""
 
 from __future__ import annotations
 
@@ -19,7 +19,10 @@ import pytest
 
 from powderstream import _core
 
+SPIN_COUNT = _core.SPIN_COUNT
+
 pytestmark = pytest.mark.unit
+
 
 def _python(code: str, *, env: dict | None = None, cwd: Path | None = None) -> subprocess.CompletedProcess:
     full = {k: v for k, v in os.environ.items() if k not in ("POWDERSTREAM_SIMD", "OMP_WAIT_POLICY", "GOMP_SPINCOUNT")}
@@ -193,23 +196,20 @@ print(json.dumps([os.environ.get("OMP_WAIT_POLICY"), os.environ.get("GOMP_SPINCO
 """
 
 
-@pytest.mark.parametrize("env, expect, runtime", [
-    ({}, ["PASSIVE", None], "PASSIVE"),
-    ({"OMP_WAIT_POLICY": "active"}, ["active", None], "ACTIVE"),
-    ({"GOMP_SPINCOUNT": "10000"}, [None, "10000"], None),
+@pytest.mark.parametrize("env, expect, count", [
+    ({}, [None, str(SPIN_COUNT)], str(SPIN_COUNT)),
+    ({"OMP_WAIT_POLICY": "active"}, ["active", None], "30000000000"),
+    ({"OMP_WAIT_POLICY": "passive"}, ["passive", None], "0"),
+    ({"GOMP_SPINCOUNT": "10000"}, [None, "10000"], "10000"),
 ])
-def test_wait_policy_default_passive_and_user_setting_wins(env, expect, runtime):
-    """The package sets OMP_WAIT_POLICY=PASSIVE before the OpenMP runtime loads, unless the user
-    set OMP_WAIT_POLICY or GOMP_SPINCOUNT; the runtime's own report (OMP_DISPLAY_ENV) shows the
-    policy it took."""
-    r = _python(_POLICY, env={**env, "OMP_DISPLAY_ENV": "TRUE"})
+def test_wait_default_bounded_spin_and_user_setting_wins(env, expect, count):
+    """The package sets GOMP_SPINCOUNT to its bounded spin before the OpenMP runtime loads, unless
+    the user set OMP_WAIT_POLICY or GOMP_SPINCOUNT; the runtime's own report (OMP_DISPLAY_ENV)
+    shows the spin count it took (PASSIVE: none; ACTIVE: libgomp's own, 3e10)."""
+    r = _python(_POLICY, env={**env, "OMP_DISPLAY_ENV": "VERBOSE"})
     assert r.returncode == 0, r.stderr
     assert json.loads(r.stdout.strip().splitlines()[-1]) == expect
-    shown = re.search(r"OMP_WAIT_POLICY = '(\w+)'", r.stdout + r.stderr)
+    shown = re.search(r"GOMP_SPINCOUNT = '(\d+)'", r.stdout + r.stderr)
     if shown is None:
-        pytest.skip("this OpenMP runtime does not report its settings (OMP_DISPLAY_ENV)")
-    if runtime is not None:
-        assert shown.group(1) == runtime
-    else:  # a bounded spin count of the user's: no policy set, the count is theirs
-        count = re.search(r"GOMP_SPINCOUNT = '(\d+)'", r.stdout + r.stderr)
-        assert count is None or count.group(1) == "10000"
+        pytest.skip("this OpenMP runtime does not report its spin count (OMP_DISPLAY_ENV=VERBOSE)")
+    assert shown.group(1) == count

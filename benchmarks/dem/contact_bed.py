@@ -184,7 +184,7 @@ def worker(args) -> None:
 
 def ours(state: Path, steps: int, threads: int, tag: str, python: str | None, spin: int = 0) -> dict:
     env = dict(os.environ)
-    if spin:  # the user's bounded spin instead of the package's passive wait
+    if spin:  # a user's spin count instead of the package's default
         env.pop("OMP_WAIT_POLICY", None)
         env["GOMP_SPINCOUNT"] = str(spin)
     cmd = [python or sys.executable, str(Path(__file__).resolve()), "--worker", "--state", str(state),
@@ -289,6 +289,8 @@ def main() -> None:
     if args.worker:
         worker(args)
         return
+    import powderstream._core  # noqa: F401  (sets this build's OpenMP wait default: every worker inherits it)
+
     args.work.mkdir(parents=True, exist_ok=True)
     b = bed(args.n, args.d, args.seed, args.work, args.contacts)
     state = args.work / "contact_bed_state.npz"
@@ -299,7 +301,8 @@ def main() -> None:
                            "radius_enlargement_eps": b["eps"], "gravity_m_s2": GRAVITY, "settle_steps": SETTLE,
                            "box_side_m": b["L"], "wall_youngs_ours_Pa": E_WALL, "solid_fraction": PHI,
                            "gamma_ours": gamma, "tsuji_alpha": alpha, "lammps_restitution_input": e_deck,
-                           "start": start, "OMP_WAIT_POLICY": os.environ.get("OMP_WAIT_POLICY", "(default)")}}
+                           "start": start, "omp_wait": {k: os.environ.get(k, "(not set)")
+                                                        for k in ("OMP_WAIT_POLICY", "GOMP_SPINCOUNT")}}}
     runs = [("ours", None)] + ([("baseline", args.baseline_python)] if args.baseline_python else [])
     data = args.work / "contact_bed.data"
     if not args.no_lammps:
@@ -365,8 +368,9 @@ def main() -> None:
     build = f"{core_common.compiler()}, git {git_rev()}"
     lines = [f"Bed: {args.n} spheres of {args.d * 1e6:.0f} um, solid fraction {PHI}, radius x (1 + {b['eps']:.3g}), "
              f"{args.steps} steps of {DT:g} s, skin {SKIN:g} m; at the start {start['contacts_per_particle']:.2f} "
-             f"contacts per particle, mean overlap {start['mean_overlap_m']:.3g} m. OMP_WAIT_POLICY="
-             f"{res['setup']['OMP_WAIT_POLICY']}. LAMMPS restitution input {e_deck:.4f} (alpha {alpha:.4f} = "
+             f"contacts per particle, mean overlap {start['mean_overlap_m']:.3g} m. "
+             + ", ".join(f"{k}={v}" for k, v in res["setup"]["omp_wait"].items())
+             + f". LAMMPS restitution input {e_deck:.4f} (alpha {alpha:.4f} = "
              f"gamma {gamma:.4f} x sqrt(3/2)).", "",
              f"Build: {build}; CPU SIMD flags: {simd}.", "",
              "| run | particle-steps/s (wall) | per CPU second | wall [s] | CPU [s] | KE end [J] | mean overlap end [m] | contacts/particle end |",

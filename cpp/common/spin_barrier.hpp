@@ -1,11 +1,12 @@
 // SPDX-License-Identifier: GPL-3.0-or-later
 // A barrier for a fixed team of threads that spins for a bounded time, then sleeps.
 //
-// Why not `omp barrier`: the package sets OMP_WAIT_POLICY=PASSIVE (an idle OpenMP thread must
-// not burn a shared machine's cores), under which a waiting thread goes to sleep at once, and
-// waking it costs tens of microseconds in a VM - several times per DEM step of ~1 ms. This one
-// spins up to kSpin [s] (the usual imbalance of a step's phases), then sleeps on a futex
-// (std::atomic::wait); so the time it can burn per wait is bounded, whatever the load.
+// Why not `omp barrier`: its wait follows the process's OpenMP settings, a spin count whose time
+// depends on the CPU (the package's default) or the user's OMP_WAIT_POLICY=PASSIVE, under which a
+// waiting thread goes to sleep at once, and waking it costs tens of microseconds in a VM - several
+// times per DEM step of ~1 ms. This one spins up to kSpin [s] (the usual imbalance of a step's
+// phases), then sleeps on a futex (std::atomic::wait); so the time it can burn per wait is
+// bounded, whatever the load and the settings.
 #pragma once
 #include <atomic>
 #include <chrono>

@@ -16,10 +16,11 @@ named by the environment variable ``POWDERSTREAM_SIMD``) and imports that path's
 the plain names; ``from powderstream._core import _cfd`` works as before. One path per process:
 the variants register the same C++ types.
 
-Importing this package loads no compiled code. It sets ``OMP_WAIT_POLICY=PASSIVE`` (unless the
-user set ``OMP_WAIT_POLICY`` or ``GOMP_SPINCOUNT``) before the OpenMP runtime is loaded: an idle
-OpenMP thread then sleeps instead of spinning, which on a shared machine otherwise burns the
-cores the other threads need.
+Importing this package loads no compiled code. It sets ``GOMP_SPINCOUNT`` to ``SPIN_COUNT``
+(unless the user set ``OMP_WAIT_POLICY`` or ``GOMP_SPINCOUNT``) before the OpenMP runtime is
+loaded: an idle OpenMP thread spins that many times (about 0.1 ms), then sleeps, so it neither
+burns a shared machine's cores for long (libgomp's own default spins ~100 times longer) nor
+sleeps through the short gaps between the gas solver's parallel loops.
 """
 
 from __future__ import annotations
@@ -31,7 +32,7 @@ from types import ModuleType
 from typing import Any
 
 __all__ = ["_common", "_dem", "_cfd", "_coupling", "simd_path", "simd_paths", "SIMD_ENV", "PATHS",
-           "wait_policy"]
+           "SPIN_COUNT", "wait_policy"]
 
 #: the environment variable that forces a path
 SIMD_ENV = "POWDERSTREAM_SIMD"
@@ -40,12 +41,18 @@ PATHS = ("baseline", "avx2", "avx512")
 #: the modules built once per path
 _VARIANT_MODULES = ("_dem", "_cfd", "_coupling", "_dem_bench")
 
-# The OpenMP runtime (libgomp) reads its wait policy once, when it is loaded, i.e. at the first
-# import of a compiled module: set the default here, before any. PASSIVE: a waiting thread
-# sleeps at once (measured: benchmarks/build/results/wait_policy.md).
+#: the spins of a waiting OpenMP thread before it sleeps (libgomp: one PAUSE each on x86-64, 33 ns
+#: on the AMD EPYC of the records, so ~0.1 ms there). Long enough to skip the wake-up of a sleeping
+#: thread (tens of microseconds in a VM) between the gas solver's parallel loops, short enough to
+#: burn little of a shared core; beside busy processes the default thread count (run.threads = 0)
+#: leaves no team that waits. Measured: benchmarks/build/results/wait_policy_main_job.md.
+SPIN_COUNT = 3000
+
+# The OpenMP runtime (libgomp) reads its wait settings once, when it is loaded, i.e. at the first
+# import of a compiled module: set the default here, before any.
 _WAIT_USER = "OMP_WAIT_POLICY" in os.environ or "GOMP_SPINCOUNT" in os.environ
 if not _WAIT_USER:
-    os.environ["OMP_WAIT_POLICY"] = "PASSIVE"
+    os.environ["GOMP_SPINCOUNT"] = str(SPIN_COUNT)
 
 _path: str | None = None  # the path of this process, fixed at the first import of a solver module
 
