@@ -34,19 +34,22 @@ import tempfile
 import time
 from pathlib import Path
 
+from powderstream._core import SPIN_COUNT  # (loads no compiled code)
+
 HERE = Path(__file__).resolve().parent
+DEFAULT = f"GOMP_SPINCOUNT={SPIN_COUNT} (default)"
 
 #: name -> environment of the run (the package sets its bounded spin only where neither variable
 #: is set: the run's environment is cleared of both first)
 POLICIES = {
-    "GOMP_SPINCOUNT=3000 (default)": {},
+    DEFAULT: {},
     "PASSIVE": {"OMP_WAIT_POLICY": "PASSIVE"},
     "ACTIVE": {"OMP_WAIT_POLICY": "ACTIVE"},
     "GOMP_SPINCOUNT=10000": {"GOMP_SPINCOUNT": "10000"},
     "GOMP_SPINCOUNT=30000": {"GOMP_SPINCOUNT": "30000"},
     "libgomp default (GOMP_SPINCOUNT=300000)": {"GOMP_SPINCOUNT": "300000"},
 }
-SHORT_POLICIES = ["PASSIVE", "GOMP_SPINCOUNT=3000 (default)", "ACTIVE", "GOMP_SPINCOUNT=10000",
+SHORT_POLICIES = ["PASSIVE", DEFAULT, "ACTIVE", "GOMP_SPINCOUNT=10000",
                   "libgomp default (GOMP_SPINCOUNT=300000)"]
 
 _RUN = r"""
@@ -229,7 +232,7 @@ def main() -> None:
     args = ap.parse_args()
     if args.threads is None:
         args.threads = 2 if args.job == "short" else 0
-    policies = args.policies or (SHORT_POLICIES if args.job == "short" else ["PASSIVE", "GOMP_SPINCOUNT=3000 (default)"])
+    policies = args.policies or (SHORT_POLICIES if args.job == "short" else ["PASSIVE", DEFAULT])
     unknown = [p for p in policies if p not in POLICIES]
     if unknown:
         raise SystemExit(f"--policies: unknown {unknown}; accepted: {list(POLICIES)}")
