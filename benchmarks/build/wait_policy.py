@@ -38,6 +38,8 @@ from powderstream._core import SPIN_COUNT  # (loads no compiled code)
 
 HERE = Path(__file__).resolve().parent
 DEFAULT = f"GOMP_SPINCOUNT={SPIN_COUNT} (default)"
+sys.path.insert(0, str(HERE.parent / "coupling"))
+from main_job_under_load import one_run  # noqa: E402  (the main job, its phases and figures)
 
 #: name -> environment of the run (the package sets its bounded spin only where neither variable
 #: is set: the run's environment is cleared of both first)
@@ -99,36 +101,14 @@ def run_one(env_extra: dict, args) -> dict:
     return {"wall_s": wall, "cpu_s": cpu, **info}
 
 
-def _value(q):
-    return q["value"] if isinstance(q, dict) and "value" in q else q
-
-
 def run_main(env_extra: dict, args) -> dict:
-    """The README's main job (`powderstream run`, the built-in default case): wall and CPU time,
-    its phases and thread counts from summary.json, the wait settings from run.json, and the stream
-    figures (to show that the policy changes no result)."""
-    exe = str(Path(sys.executable).parent / "powderstream")
+    """The README's main job (`powderstream run`, the built-in default case; the run of
+    main_job_under_load.py), and the wait settings it ran with (run.json)."""
     with tempfile.TemporaryDirectory(prefix="wait_policy_") as tmp:
         out = Path(tmp) / "out"
-        cmd = [exe, "run", "-o", str(out), "--threads", str(args.threads), "--end-time", f"{args.end_time} s"]
-        before = resource.getrusage(resource.RUSAGE_CHILDREN)
-        t = time.perf_counter()
-        r = subprocess.run(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, env=_clean_env(env_extra))
-        wall = time.perf_counter() - t
-        after = resource.getrusage(resource.RUSAGE_CHILDREN)
-        if r.returncode != 0:
-            raise SystemExit(f"{' '.join(cmd)} failed ({env_extra}):\n{r.stderr[-3000:]}")
-        summary = json.loads((out / "summary.json").read_text())
-        wait = json.loads((out / "run.json").read_text())["parts"][-1].get("omp_wait")
-    run = summary["run"]
-    per = run.get("thread_wall_time") or {}
-    focus = summary.get("stream", {}).get("focus", {}).get("d4sigma", {})
-    return {"wall_s": wall, "cpu_s": (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime),
-            "gas_start_s": _value(run["setup_time"].get("gas_steady")), "stream_s": _value(run["wall_time"]),
-            "thread_wall_time": {str(n): x for n, x in zip(per.get("threads", []), _value(per.get("wall_time", [])) or [])},
-            "simd_path": run.get("simd_path"), "wait": wait,
-            "focus_standoff_mm": _value(focus.get("standoff")), "focus_d4sigma_mm": _value(focus.get("diameter")),
-            "in_flight": summary.get("mass_balance", {}).get("in_flight")}
+        res = one_run(out, args.end_time, args.threads, env=_clean_env(env_extra))
+        res["wait"] = json.loads((out / "run.json").read_text())["parts"][-1].get("omp_wait")
+    return res
 
 
 def start_load(n: int) -> list[subprocess.Popen]:
@@ -163,7 +143,7 @@ def _fmt(x, digits: int) -> str:
     return "-" if x is None else f"{x:.{digits}f}"
 
 
-def short_table(rows: list[dict], args, m0: dict, m1: dict) -> list[str]:
+def short_table(rows: list[dict], args) -> list[str]:
     lines = [f"Run: the default nozzle, graded 0.37 mm / 1 mm grid ({rows[0]['cells']} cells), steady gas start of at most {args.steady_steps} PISO steps (tolerance 1e-5) "
              f"then {args.time * 1e3:g} ms of four-way coupled stream, {args.threads} threads; loaded: "
              f"{args.load} `yes >/dev/null` beside it. CPU = the run's user + system time (all threads). "
@@ -256,7 +236,7 @@ def main() -> None:
              "```", shlex.join(["python", *sys.argv]), "```", "",
              f"CPU: {m0['cpu']}; SIMD flags: {' '.join(m0['simd_flags'])}; {m0['cores']} logical cores; "
              f"SIMD path: {rows[0]['simd_path']}.", f"Load at start: `{m0['uptime']}`; at end: `{m1['uptime']}`.", ""]
-    lines += short_table(rows, args, m0, m1) if args.job == "short" else main_table(rows, args)
+    lines += short_table(rows, args) if args.job == "short" else main_table(rows, args)
     text = "\n".join(lines) + "\n"
     print(text)
     if args.record:

@@ -34,12 +34,12 @@ ROOT = HERE.parents[1]
 sys.path.insert(0, str(ROOT / "src"))
 
 
-def one_run(out: Path, end_time: float, threads: int) -> dict:
+def one_run(out: Path, end_time: float, threads: int, env: dict | None = None) -> dict:
     cmd = [str(Path(sys.executable).parent / "powderstream"), "run", "-o", str(out), "--force", "--threads",
            str(threads), "--end-time", f"{end_time} s"]
     r0 = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
-    p = subprocess.run(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    p = subprocess.run(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env)
     wall = time.perf_counter() - t0
     r1 = resource.getrusage(resource.RUSAGE_CHILDREN)
     if p.returncode != 0:
