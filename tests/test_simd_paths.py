@@ -1,6 +1,7 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
 """The per-instruction-set builds of the core: every path this CPU runs gives the same bits on a
-short coupled run and on a dense DEM bed, the baseline modules carry no AVX instruction (and the avx2 ones no AVX-512),
+short coupled run and on a dense DEM bed, the build runs on older CPUs (emulated: the path each
+picks, the same bits), the baseline modules carry no AVX instruction (and the avx2 ones no AVX-512),
 a bad POWDERSTREAM_SIMD is a clear error, and the OpenMP wait defaults to the package's bounded
 spin unless the user set a policy or a spin count. Each check runs in a subprocess: a process imports one path only."""
 
@@ -115,6 +116,64 @@ def test_dense_bed_same_bits_on_every_path():
     assert len(set(hashes.values())) == 1, hashes
     if len(paths) == 1:
         pytest.skip(f"this CPU runs one path only ({paths[0]}): nothing to compare it with")
+
+
+# Older x86-64 CPUs under qemu's user-mode emulation (TCG), each with the path it must get, the
+# OpenBLAS core to name for numpy and what it stands for. numpy's bundled OpenBLAS picks its
+# Haswell kernels on qemu's emulated CPUs (OPENBLAS_VERBOSE=2: "Core: Haswell"), which stop with
+# an illegal instruction on the emulated Nehalem; naming the core keeps the check about our code.
+_EMULATED = [
+    ("Nehalem", "Nehalem", "x86-64-v2: SSE4.2, no AVX (2008; the oldest CPU numpy 2 runs on)"),
+    ("Haswell", "Haswell", "x86-64-v3: AVX2 and FMA, no AVX-512 (2013; AMD Zen 1-3 alike)"),
+]
+
+_CPU_PATHS = "from powderstream._core import _common; print(','.join(_common.cpu_paths()))"
+
+
+def _qemu_x86() -> str | None:
+    import platform
+
+    if platform.machine().lower() not in ("x86_64", "amd64"):
+        return None
+    return shutil.which("qemu-x86_64")
+
+
+def _emulated(model: str, blas: str, code: str) -> subprocess.CompletedProcess:
+    """`code` run by this Python under qemu-x86_64 emulating the CPU `model` (one thread)."""
+    full = {k: v for k, v in os.environ.items() if k not in ("POWDERSTREAM_SIMD", "OMP_WAIT_POLICY", "GOMP_SPINCOUNT")}
+    full.update({"OPENBLAS_CORETYPE": blas, "OMP_NUM_THREADS": "1"})
+    return subprocess.run([_qemu_x86(), "-cpu", model, sys.executable, "-c", code], capture_output=True, text=True,
+                          env=full, timeout=900)
+
+
+@pytest.mark.skipif(_qemu_x86() is None, reason="no qemu-x86_64 (package qemu-user) on an x86-64 machine")
+@pytest.mark.parametrize("model, blas, what", _EMULATED, ids=[m[0] for m in _EMULATED])
+def test_one_build_runs_on_an_older_cpu(model, blas, what, tmp_path):
+    """The installed build on an older CPU, emulated instruction by instruction (an instruction
+    that CPU lacks stops the run with SIGILL): it picks the best path that CPU runs, and the short
+    coupled run and the dense bed give the same bits as on this machine's own best path. So a
+    build made on an AVX-512 machine runs on a cluster's older nodes."""
+    r = _emulated(model, blas, _CPU_PATHS)
+    assert r.returncode == 0, r.stderr[-3000:]
+    supported = r.stdout.strip().splitlines()[-1].split(",")
+    built = _core.simd_paths()["built"]
+    expect = [p for p in built if p in supported][-1]
+    if model == "Nehalem":
+        assert supported == ["baseline"], supported  # no AVX: the check that baseline has none
+    elif expect != "avx2":
+        pytest.skip(f"this qemu's {model} supports {supported} (no x86-64-v3), or no avx2 path is built ({built})")
+    root = Path(__file__).resolve().parents[1]
+    runs = {"coupled": lambda out: f"import sys; sys.argv = ['x', {str(tmp_path / out)!r}]\n" + _RUN,
+            "bed": lambda out: _BED.replace("sys.argv[1]", repr(str(root)))}
+    for name, code in runs.items():
+        here = _python(code("here"))
+        assert here.returncode == 0, here.stderr[-3000:]
+        there = _emulated(model, blas, code("there"))
+        assert there.returncode == 0, f"{name} on {model} ({what}): " + there.stderr[-3000:]
+        a = json.loads(here.stdout.strip().splitlines()[-1])
+        b = json.loads(there.stdout.strip().splitlines()[-1])
+        assert b["path"] == expect, (name, b["path"], expect)
+        assert b["hash"] == a["hash"], (name, model, b["path"], a["path"])
 
 
 def _objdump() -> str | None:
