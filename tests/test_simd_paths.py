@@ -25,10 +25,12 @@ SPIN_COUNT = _core.SPIN_COUNT
 pytestmark = pytest.mark.unit
 
 
-def _python(code: str, *, env: dict | None = None, cwd: Path | None = None) -> subprocess.CompletedProcess:
+def _python(code: str, *, env: dict | None = None, cwd: Path | None = None,
+            prefix: tuple[str, ...] = ()) -> subprocess.CompletedProcess:
+    """`code` in a fresh Python of this environment (run by `prefix`, e.g. an emulator, if given)."""
     full = {k: v for k, v in os.environ.items() if k not in ("POWDERSTREAM_SIMD", "OMP_WAIT_POLICY", "GOMP_SPINCOUNT")}
     full.update(env or {})
-    return subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=full, cwd=cwd,
+    return subprocess.run([*prefix, sys.executable, "-c", code], capture_output=True, text=True, env=full, cwd=cwd,
                           timeout=600)
 
 
@@ -118,8 +120,8 @@ def test_dense_bed_same_bits_on_every_path():
         pytest.skip(f"this CPU runs one path only ({paths[0]}): nothing to compare it with")
 
 
-# Older x86-64 CPUs under qemu's user-mode emulation (TCG), each with the path it must get, the
-# OpenBLAS core to name for numpy and what it stands for. numpy's bundled OpenBLAS picks its
+# Older x86-64 CPUs under qemu's user-mode emulation (TCG): the qemu model, the OpenBLAS core to
+# name for numpy and what the model stands for. numpy's bundled OpenBLAS picks its
 # Haswell kernels on qemu's emulated CPUs (OPENBLAS_VERBOSE=2: "Core: Haswell"), which stop with
 # an illegal instruction on the emulated Nehalem; naming the core keeps the check about our code.
 _EMULATED = [
@@ -140,10 +142,8 @@ def _qemu_x86() -> str | None:
 
 def _emulated(model: str, blas: str, code: str) -> subprocess.CompletedProcess:
     """`code` run by this Python under qemu-x86_64 emulating the CPU `model` (one thread)."""
-    full = {k: v for k, v in os.environ.items() if k not in ("POWDERSTREAM_SIMD", "OMP_WAIT_POLICY", "GOMP_SPINCOUNT")}
-    full.update({"OPENBLAS_CORETYPE": blas, "OMP_NUM_THREADS": "1"})
-    return subprocess.run([_qemu_x86(), "-cpu", model, sys.executable, "-c", code], capture_output=True, text=True,
-                          env=full, timeout=900)
+    return _python(code, env={"OPENBLAS_CORETYPE": blas, "OMP_NUM_THREADS": "1"},
+                   prefix=(_qemu_x86(), "-cpu", model))
 
 
 @pytest.mark.skipif(_qemu_x86() is None, reason="no qemu-x86_64 (package qemu-user) on an x86-64 machine")

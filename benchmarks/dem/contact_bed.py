@@ -182,8 +182,9 @@ def worker(args) -> None:
                       "threads": args.threads, "rebuilds": st_["rebuilds"], "end": str(out)}))
 
 
-def ours(state: Path, steps: int, threads: int, tag: str, python: str | None, spin: int = 0) -> dict:
-    env = dict(os.environ)
+def ours(state: Path, steps: int, threads: int, tag: str, python: str | None, spin: int = 0,
+         env_extra: dict | None = None) -> dict:
+    env = {**os.environ, **(env_extra or {})}
     if spin:  # a user's spin count instead of the package's default
         env.pop("OMP_WAIT_POLICY", None)
         env["GOMP_SPINCOUNT"] = str(spin)
