@@ -102,17 +102,10 @@ def one_cpu(py: Path, model: str | None, codes: dict[str, str], work: Path) -> d
 
 
 def cpu_info() -> dict:
-    model, flags = "unknown", []
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name") and model == "unknown":
-                model = line.split(":", 1)[1].strip()
-            if line.startswith("flags") and not flags:
-                fl = line.split(":", 1)[1].split()
-                flags = [f for f in ("sse4_2", "avx", "avx2", "fma", "avx512f", "avx512bw", "avx512dq", "avx512vl") if f in fl]
-    except OSError:
-        pass
-    return {"cpu": model, "simd_flags": flags, "cores": os.cpu_count(), "load": os.getloadavg()}
+    from powderstream.simulation.provenance import machine_summary
+
+    m = machine_summary()
+    return {"cpu": m["cpu"], "simd_flags": m["simd_flags"], "cores": m["logical_cores"], "load": os.getloadavg()}
 
 
 def write_md(rec: dict, path: Path) -> None:
