@@ -112,10 +112,11 @@ def write_md(rec: dict, path: Path) -> None:
     rows = rec["rows"]
     native = rows[0]
     lines = [f"# {path.stem}", "", f"Command: `{rec['command']}`", "",
-             f"Machine that built the wheel and ran it natively: {rec['machine']['cpu']}, SIMD flags "
+             f"This machine (the native runs): {rec['machine']['cpu']}, SIMD flags "
              f"{' '.join(rec['machine']['simd_flags'])}, {rec['machine']['cores']} cores, load average at the start "
              f"{', '.join(f'{x:.2f}' for x in rec['machine']['load'])}; {rec['qemu']}; wheel `{rec['wheel']}` "
-             f"(git {rec['git']}), installed with its dependencies into a fresh virtual environment "
+             f"({'built by this script from' if rec.get('wheel_built_here') else 'given; this script ran from'} "
+             f"git {rec['git']}), installed with its dependencies into a fresh virtual environment "
              f"(`{rec['venv']}`); one thread.", "",
              "| CPU (qemu model) | what it stands for | `powderstream --version` | coupled run | dense bed |",
              "|---|---|---|---|---|"]
@@ -154,7 +155,7 @@ def main() -> int:
     git = subprocess.run(["git", "-C", str(ROOT), "rev-parse", "--short", "HEAD"], capture_output=True, text=True).stdout.strip()
     qemu = subprocess.run(["qemu-x86_64", "--version"], capture_output=True, text=True).stdout.splitlines()[0]
     rec = {"command": " ".join(["python", *sys.argv]), "machine": cpu_info(), "wheel": wheel.name, "git": git,
-           "venv": a.venv, "qemu": qemu, "rows": []}
+           "wheel_built_here": not a.wheel, "venv": a.venv, "qemu": qemu, "rows": []}
     rec["rows"].append(one_cpu(py, None, codes, work))
     for m in a.models:
         rec["rows"].append(one_cpu(py, m, codes, work))
