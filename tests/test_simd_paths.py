@@ -146,9 +146,27 @@ def _emulated(model: str, blas: str, code: str) -> subprocess.CompletedProcess:
                    prefix=(_qemu_x86(), "-cpu", model))
 
 
+def _emulation_runs(out: Path) -> dict[str, str]:
+    """The coupled run (writing under `out`) and the dense bed, as code for a fresh Python."""
+    root = Path(__file__).resolve().parents[1]
+    return {"coupled": f"import sys; sys.argv = ['x', {str(out)!r}]\n" + _RUN,
+            "bed": _BED.replace("sys.argv[1]", repr(str(root)))}
+
+
+@pytest.fixture(scope="module")
+def native_results(tmp_path_factory) -> dict[str, dict]:
+    """The emulated runs' results on this machine's own best path, computed once for every model."""
+    res = {}
+    for name, code in _emulation_runs(tmp_path_factory.mktemp("native")).items():
+        r = _python(code)
+        assert r.returncode == 0, r.stderr[-3000:]
+        res[name] = json.loads(r.stdout.strip().splitlines()[-1])
+    return res
+
+
 @pytest.mark.skipif(_qemu_x86() is None, reason="no qemu-x86_64 (package qemu-user) on an x86-64 machine")
 @pytest.mark.parametrize("model, blas, what", _EMULATED, ids=[m[0] for m in _EMULATED])
-def test_one_build_runs_on_an_older_cpu(model, blas, what, tmp_path):
+def test_one_build_runs_on_an_older_cpu(model, blas, what, tmp_path, native_results):
     """The installed build on an older CPU, emulated instruction by instruction (an instruction
     that CPU lacks stops the run with SIGILL): it picks the best path that CPU runs, and the short
     coupled run and the dense bed give the same bits as on this machine's own best path. So a
@@ -162,15 +180,10 @@ def test_one_build_runs_on_an_older_cpu(model, blas, what, tmp_path):
         assert supported == ["baseline"], supported  # no AVX: the check that baseline has none
     elif expect != "avx2":
         pytest.skip(f"this qemu's {model} supports {supported} (no x86-64-v3), or no avx2 path is built ({built})")
-    root = Path(__file__).resolve().parents[1]
-    runs = {"coupled": lambda out: f"import sys; sys.argv = ['x', {str(tmp_path / out)!r}]\n" + _RUN,
-            "bed": lambda out: _BED.replace("sys.argv[1]", repr(str(root)))}
-    for name, code in runs.items():
-        here = _python(code("here"))
-        assert here.returncode == 0, here.stderr[-3000:]
-        there = _emulated(model, blas, code("there"))
+    for name, code in _emulation_runs(tmp_path / "there").items():
+        there = _emulated(model, blas, code)
         assert there.returncode == 0, f"{name} on {model} ({what}): " + there.stderr[-3000:]
-        a = json.loads(here.stdout.strip().splitlines()[-1])
+        a = native_results[name]
         b = json.loads(there.stdout.strip().splitlines()[-1])
         assert b["path"] == expect, (name, b["path"], expect)
         assert b["hash"] == a["hash"], (name, model, b["path"], a["path"])
