@@ -577,6 +577,45 @@ struct HopArgs {
   double nu;
 };
 
+// The grid coefficients the face kernel of component C reads at x-index i of row (j, k), with
+// the tangential axes T0 = (C+1)%3, T1 = (C+2)%3: along C the transport weight tc (twc), 1/width
+// idc and the 1/distances ihc_hi, ihc_lo; along T0 and T1 the weights tN, tS (twt), the 1/width
+// iht and the 1/distances idN, idS. Those of the two axes other than x are the same along a row:
+// the plain runs' loops (x_flux, hop_face_shared) take them from one face_coef per run and load
+// only the x entries per face (face_coef_x). Read through the arrays in the loop, they were
+// loaded and broadcast again for every face, since the compiler cannot rule out that the loop's
+// stores change them.
+struct FaceCoef {
+  double tc, idc, ihc_hi, ihc_lo;
+  double tN0, tS0, iht0, idN0, idS0;
+  double tN1, tS1, iht1, idN1, idS1;
+};
+template <int C>
+inline __attribute__((always_inline)) FaceCoef face_coef(const HopArgs& A, int i, int j, int k) {
+  constexpr int T0 = (C + 1) % 3, T1 = (C + 2) % 3;
+  const int ic = C == 0 ? i : (C == 1 ? j : k);
+  const int j0 = T0 == 0 ? i : (T0 == 1 ? j : k);
+  const int j1 = T1 == 0 ? i : (T1 == 1 ? j : k);
+  return {A.twc[ic],      A.idc[ic],     A.ihc[ic],      A.ihc[ic - 1],  A.twt0[j0 + 1],
+          A.twt0[j0],     A.iht0[j0],    A.idt0[j0 + 1], A.idt0[j0],     A.twt1[j1 + 1],
+          A.twt1[j1],     A.iht1[j1],    A.idt1[j1 + 1], A.idt1[j1]};
+}
+// R (a face_coef of the row) with its x entries those of x-index i: x is the axis C of u, T1 of
+// v and T0 of w
+template <int C>
+inline __attribute__((always_inline)) FaceCoef face_coef_x(const HopArgs& A, const FaceCoef& R,
+                                                           int i) {
+  if constexpr (C == 0)
+    return {A.twc[i], A.idc[i], A.ihc[i], A.ihc[i - 1], R.tN0, R.tS0, R.iht0,
+            R.idN0,   R.idS0,   R.tN1,    R.tS1,        R.iht1, R.idN1, R.idS1};
+  else if constexpr (C == 1)
+    return {R.tc,   R.idc,  R.ihc_hi,      R.ihc_lo,  R.tN0,     R.tS0,         R.iht0,
+            R.idN0, R.idS0, A.twt1[i + 1], A.twt1[i], A.iht1[i], A.idt1[i + 1], A.idt1[i]};
+  else
+    return {R.tc,      R.idc,     R.ihc_hi,      R.ihc_lo,  A.twt0[i + 1], A.twt0[i], A.iht0[i],
+            A.idt0[i + 1], A.idt0[i], R.tN1,     R.tS1,     R.iht1,        R.idN1,    R.idS1};
+}
+
 // Limited fluxes of face P, each as the product of the transport velocity and the limited value,
 // through the interface between P and its neighbour on the high side (..._hi) or on the low side
 // (..._lo). The normal ones serve every face (no mirror rule acts along the component's own axis:
@@ -711,19 +750,19 @@ inline __attribute__((always_inline)) double hop_face(
 // o2 the second upwind offset along x (the row array of hop_face_shared): x is the normal axis
 // of u, T1 of v and T0 of w.
 template <int C, bool HI>
-inline __attribute__((always_inline)) double x_flux(const HopArgs& A, long P0, int i, int j, int k,
-                                                    long o2) {
+inline __attribute__((always_inline)) double x_flux(const HopArgs& A, long P0, int i,
+                                                    const FaceCoef& R, long o2) {
   const long P = P0 + i;
   if constexpr (C == 0) {
     if constexpr (HI) return normal_flux_hi(A.U, P, A.sc, o2);
     else return normal_flux_lo(A.U, P, A.sc, o2);
   } else {
-    const int ic = C == 1 ? j : k;
+    const FaceCoef c = face_coef_x<C>(A, R, i);
     const double* Vt = C == 1 ? A.V1 : A.V0;
     const long s = C == 1 ? A.s1 : A.s0;
-    const double* twt = C == 1 ? A.twt1 : A.twt0;
-    if constexpr (HI) return tangential_flux_hi(A.U, Vt, P, A.sc, s, o2, A.twc[ic], twt[i + 1]);
-    else return tangential_flux_lo(A.U, Vt, P, A.sc, s, o2, A.twc[ic], twt[i]);
+    const double tN = C == 1 ? c.tN1 : c.tN0, tS = C == 1 ? c.tS1 : c.tS0;
+    if constexpr (HI) return tangential_flux_hi(A.U, Vt, P, A.sc, s, o2, c.tc, tN);
+    else return tangential_flux_lo(A.U, Vt, P, A.sc, s, o2, c.tc, tS);
   }
 }
 
@@ -738,17 +777,15 @@ inline __attribute__((always_inline)) double x_flux(const HopArgs& A, long P0, i
 // are those of hop_face in its order: the same values (bitwise with FMA contraction off).
 template <int C, bool BX, bool BY, bool BZ>
 inline __attribute__((always_inline)) double hop_face_shared(
-    const HopArgs& A, long P0, int i, int j, int k, long oEE, long oWW, long oNN0, long oSS0,
-    long oNN1, long oSS1, const double* __restrict Xb, double* __restrict Yb,
+    const HopArgs& A, long P0, int i, const FaceCoef& R, long oEE, long oWW, long oNN0,
+    long oSS0, long oNN1, long oSS1, const double* __restrict Xb, double* __restrict Yb,
     double* __restrict Zb) {
   constexpr int T0 = (C + 1) % 3, T1 = (C + 2) % 3;
   const double* __restrict U = A.U;
   const long P = P0 + i;
-  const int ic = C == 0 ? i : (C == 1 ? j : k);
-  const int j0 = T0 == 0 ? i : (T0 == 1 ? j : k);
-  const int j1 = T1 == 0 ? i : (T1 == 1 ? j : k);
+  const FaceCoef c = face_coef_x<C>(A, R, i);
   const long sc = A.sc, s0 = A.s0, s1 = A.s1;
-  const double tc = A.twc[ic];
+  const double tc = c.tc;
   // the flux pair (high side, low side) along axis `axis`: along x from the row's flux array
   // where it is shared (BX: Xb[i] the high side of face i, Xb[i - 1] that of face i - 1, i.e. the
   // low side of face i), along y and z the low side from the buffer of that axis where it is
@@ -770,18 +807,18 @@ inline __attribute__((always_inline)) double hop_face_shared(
   double gN, gS, hN0, hS0, hN1, hS1;
   pair(C, [&] { return normal_flux_hi(U, P, sc, oEE); },
        [&] { return normal_flux_lo(U, P, sc, oWW); }, gN, gS);
-  pair(T0, [&] { return tangential_flux_hi(U, A.V0, P, sc, s0, oNN0, tc, A.twt0[j0 + 1]); },
-       [&] { return tangential_flux_lo(U, A.V0, P, sc, s0, oSS0, tc, A.twt0[j0]); }, hN0, hS0);
-  pair(T1, [&] { return tangential_flux_hi(U, A.V1, P, sc, s1, oNN1, tc, A.twt1[j1 + 1]); },
-       [&] { return tangential_flux_lo(U, A.V1, P, sc, s1, oSS1, tc, A.twt1[j1]); }, hN1, hS1);
+  pair(T0, [&] { return tangential_flux_hi(U, A.V0, P, sc, s0, oNN0, tc, c.tN0); },
+       [&] { return tangential_flux_lo(U, A.V0, P, sc, s0, oSS0, tc, c.tS0); }, hN0, hS0);
+  pair(T1, [&] { return tangential_flux_hi(U, A.V1, P, sc, s1, oNN1, tc, c.tN1); },
+       [&] { return tangential_flux_lo(U, A.V1, P, sc, s1, oSS1, tc, c.tS1); }, hN1, hS1);
   const double uE = U[P + sc], uW = U[P - sc];
-  const double idc = A.idc[ic];
+  const double idc = c.idc;
   double conv = (gN - gS) * idc;
-  double off = (uE * A.ihc[ic] + uW * A.ihc[ic - 1]) * idc;
-  conv += (hN0 - hS0) * A.iht0[j0];
-  off += (U[P + s0] * A.idt0[j0 + 1] + U[P - s0] * A.idt0[j0]) * A.iht0[j0];
-  conv += (hN1 - hS1) * A.iht1[j1];
-  off += (U[P + s1] * A.idt1[j1 + 1] + U[P - s1] * A.idt1[j1]) * A.iht1[j1];
+  double off = (uE * c.ihc_hi + uW * c.ihc_lo) * idc;
+  conv += (hN0 - hS0) * c.iht0;
+  off += (U[P + s0] * c.idN0 + U[P - s0] * c.idS0) * c.iht0;
+  conv += (hN1 - hS1) * c.iht1;
+  off += (U[P + s1] * c.idN1 + U[P - s1] * c.idS1) * c.iht1;
   return (A.B[P] * A.bs + A.nu * off - conv) * A.IA[P];
 }
 }  // namespace
@@ -827,7 +864,9 @@ POWDERSTREAM_FLAG_SELECT_SIMD void Flow::hop_component() {
     if (dir > 0) return (m + 2 <= n) ? 2 * s : (per ? 2 * s - static_cast<long>(n) * s : s);
     return (m - 2 >= -1) ? -2 * s : (per ? -2 * s + static_cast<long>(n) * s : -s);
   };
-#pragma omp parallel if (parallel())
+  // (each thread's own copy of A: the shared one, reached through a pointer, could be changed
+  // by the stores of the loops as far as the compiler knows, so it would reload nu and bs per face)
+#pragma omp parallel if (parallel()) firstprivate(A)
   {
     // Row buffers: the face flags of the row and of the faces behind its N/S neighbours, 64-bit
     // (same width as the doubles, so that the selects vectorise).
@@ -945,6 +984,7 @@ POWDERSTREAM_FLAG_SELECT_SIMD void Flow::hop_component() {
       };
       auto shared_faces = [&](auto by, auto bz, int a, int b) {
         constexpr bool BY = decltype(by)::value, BZ = decltype(bz)::value;
+        const FaceCoef R = face_coef<C>(A, i_lo, j, k);
         const int va = std::max(a, i_lo), vb = std::min(b, i_hi);
         // the high-side x fluxes of faces a..b-1 (vectorised where the offsets do not depend on
         // i, the row ends with their own), and the low-side one of face a as xb[a - 1] (the same
@@ -953,20 +993,20 @@ POWDERSTREAM_FLAG_SELECT_SIMD void Flow::hop_component() {
         // run in the vectorised loop too (they were scalar face kernels; the same values)
         if (va < vb) {
 #pragma omp simd
-          for (int i = va; i < vb; ++i) xb[i] = x_flux<C, true>(A, P0, i, j, k, ex_hi);
+          for (int i = va; i < vb; ++i) xb[i] = x_flux<C, true>(A, P0, i, R, ex_hi);
         }
         // (the ends walked directly, as in run_faces: no test per face of the run)
-        auto end_flux = [&](int i) { xb[i] = x_flux<C, true>(A, P0, i, j, k, x_second(i, 1)); };
+        auto end_flux = [&](int i) { xb[i] = x_flux<C, true>(A, P0, i, R, x_second(i, 1)); };
         if (va < vb) {
           for (int i = a; i < va; ++i) end_flux(i);
           for (int i = vb; i < b; ++i) end_flux(i);
         } else {
           for (int i = a; i < b; ++i) end_flux(i);
         }
-        xb[a - 1] = x_flux<C, false>(A, P0, a, j, k, x_second(a, -1));
+        xb[a - 1] = x_flux<C, false>(A, P0, a, R, x_second(a, -1));
 #pragma omp simd
         for (int i = a; i < b; ++i)
-          O[P0 + i] = hop_face_shared<C, true, BY, BZ>(A, P0, i, j, k, e0, e1, e2, e3, e4, e5, xb, yb, zb);
+          O[P0 + i] = hop_face_shared<C, true, BY, BZ>(A, P0, i, R, e0, e1, e2, e3, e4, e5, xb, yb, zb);
       };
       for (int q = q0; q < q1; ++q) {
         const int a = run[2 * q], b = run[2 * q + 1];
