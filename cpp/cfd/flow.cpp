@@ -990,15 +990,18 @@ POWDERSTREAM_FLAG_SELECT_SIMD void Flow::hop_component() {
         // i, the row ends with their own), and the low-side one of face a as xb[a - 1] (the same
         // number as the high side of face a - 1); then every face of the run takes its x pair
         // from xb and its y and z offsets, which do not depend on i, from the row: the row ends
-        // run in the vectorised loop too (they were scalar face kernels; the same values)
-        if (va < vb) {
+        // run in the vectorised loop too (they were scalar face kernels; the same values). A
+        // high-side flux needs only the second neighbour on the high side, so face 0 (a run of v
+        // or w from the low x wall) joins the vectorised loop where its offset is the interior one.
+        const int xa = (a < va && va < vb && x_second(a, 1) == ex_hi) ? a : va;
+        if (xa < vb) {
 #pragma omp simd
-          for (int i = va; i < vb; ++i) xb[i] = x_flux<C, true>(A, P0, i, R, ex_hi);
+          for (int i = xa; i < vb; ++i) xb[i] = x_flux<C, true>(A, P0, i, R, ex_hi);
         }
         // (the ends walked directly, as in run_faces: no test per face of the run)
         auto end_flux = [&](int i) { xb[i] = x_flux<C, true>(A, P0, i, R, x_second(i, 1)); };
         if (va < vb) {
-          for (int i = a; i < va; ++i) end_flux(i);
+          for (int i = a; i < xa; ++i) end_flux(i);
           for (int i = vb; i < b; ++i) end_flux(i);
         } else {
           for (int i = a; i < b; ++i) end_flux(i);
