@@ -581,8 +581,8 @@ struct HopArgs {
 // the tangential axes T0 = (C+1)%3, T1 = (C+2)%3: along C the transport weight tc (twc), 1/width
 // idc and the 1/distances ihc_hi, ihc_lo; along T0 and T1 the weights tN, tS (twt), the 1/width
 // iht and the 1/distances idN, idS. Those of the two axes other than x are the same along a row:
-// the plain runs' loops (x_flux, hop_face_shared) take them from one face_coef per run and load
-// only the x entries per face (face_coef_x). Read through the arrays in the loop, they were
+// the loops over a run (hop_face, x_flux, hop_face_shared) take them from one face_coef per run
+// and load only the x entries per face (face_coef_x). Read through the arrays in the loop, they were
 // loaded and broadcast again for every face, since the compiler cannot rule out that the loop's
 // stores change them.
 struct FaceCoef {
@@ -714,32 +714,26 @@ template <int C, bool LIM, bool PLAIN>
 inline __attribute__((always_inline)) double hop_face(
     const HopArgs& A, const long* __restrict F0, const long* __restrict FN0,
     const long* __restrict FS0, const long* __restrict FN1, const long* __restrict FS1, long P0,
-    int i, int j, int k, long oEE, long oWW, long oNN0, long oSS0, long oNN1, long oSS1) {
-  constexpr int T0 = (C + 1) % 3, T1 = (C + 2) % 3;
+    int i, const FaceCoef& R, long oEE, long oWW, long oNN0, long oSS0, long oNN1, long oSS1) {
   const double* __restrict U = A.U;
   const long P = P0 + i;
   const long f = PLAIN ? 0 : F0[i];
-  const int ic = C == 0 ? i : (C == 1 ? j : k);
-  const int j0 = T0 == 0 ? i : (T0 == 1 ? j : k);
-  const int j1 = T1 == 0 ? i : (T1 == 1 ? j : k);
+  const FaceCoef c = face_coef_x<C>(A, R, i);
   const long sc = A.sc;
   const double uP = U[P], uE = U[P + sc], uW = U[P - sc];
-  const double idc = A.idc[ic];
+  const double idc = c.idc;
   double conv;
   if (!LIM) {
     conv = 0.25 * ((uP + uE) * (uP + uE) - (uW + uP) * (uW + uP)) * idc;
   } else {
     conv = (normal_flux_hi(U, P, sc, oEE) - normal_flux_lo(U, P, sc, oWW)) * idc;
   }
-  double off = (uE * A.ihc[ic] + uW * A.ihc[ic - 1]) * idc;
-  const double tc = A.twc[ic];
+  double off = (uE * c.ihc_hi + uW * c.ihc_lo) * idc;
   hop_tangential<LIM>(U, A.V0, P, sc, A.s0, f, PLAIN ? 0 : FN0[i], PLAIN ? 0 : FS0[i], kMirT0Hi,
-                      kMirT0Lo, oNN0, oSS0, uP,
-                      tc, A.twt0[j0 + 1], A.twt0[j0], A.iht0[j0], A.idt0[j0 + 1], A.idt0[j0], conv,
+                      kMirT0Lo, oNN0, oSS0, uP, c.tc, c.tN0, c.tS0, c.iht0, c.idN0, c.idS0, conv,
                       off);
   hop_tangential<LIM>(U, A.V1, P, sc, A.s1, f, PLAIN ? 0 : FN1[i], PLAIN ? 0 : FS1[i], kMirT1Hi,
-                      kMirT1Lo, oNN1, oSS1, uP,
-                      tc, A.twt1[j1 + 1], A.twt1[j1], A.iht1[j1], A.idt1[j1 + 1], A.idt1[j1], conv,
+                      kMirT1Lo, oNN1, oSS1, uP, c.tc, c.tN1, c.tS1, c.iht1, c.idN1, c.idS1, conv,
                       off);
   const double res = (A.B[P] * A.bs + A.nu * off - conv) * A.IA[P];
   if constexpr (PLAIN) return res;
@@ -945,18 +939,22 @@ POWDERSTREAM_FLAG_SELECT_SIMD void Flow::hop_component() {
       // The faces [a, b) of one run, by the kernel with (PL = false) or without flags.
       auto run_faces = [&](auto plain_kernel, int a, int b) {
         constexpr bool PL = decltype(plain_kernel)::value;
+        const FaceCoef R = face_coef<C>(A, i_lo, j, k);
         const int va = std::max(a, i_lo), vb = std::min(b, i_hi);
         if (va < vb) {
+          // (a copy that end_face below does not capture: with R itself, GCC left the runs with
+          // mirror flags scalar)
+          const FaceCoef Rv = R;
 #pragma omp simd
           for (int i = va; i < vb; ++i)
-            O[P0 + i] = hop_face<C, LIM, PL>(A, F0, FN0, FS0, FN1, FS1, P0, i, j, k, e0, e1, e2, e3, e4, e5);
+            O[P0 + i] = hop_face<C, LIM, PL>(A, F0, FN0, FS0, FN1, FS1, P0, i, Rv, e0, e1, e2, e3, e4, e5);
         }
         // the row ends, where the second upwind offsets depend on i: [a, va) and [vb, b) (or
         // the whole run where it lies outside the interior range); walked directly, not by a
         // test of every face of the run
         auto end_face = [&](int i) {
           const std::array<long, 6> oe = at(i);
-          O[P0 + i] = hop_face<C, LIM, PL>(A, F0, FN0, FS0, FN1, FS1, P0, i, j, k, oe[0], oe[1], oe[2], oe[3], oe[4], oe[5]);
+          O[P0 + i] = hop_face<C, LIM, PL>(A, F0, FN0, FS0, FN1, FS1, P0, i, R, oe[0], oe[1], oe[2], oe[3], oe[4], oe[5]);
         };
         if (va < vb) {
           for (int i = a; i < va; ++i) end_face(i);
