@@ -939,7 +939,8 @@ POWDERSTREAM_FLAG_SELECT_SIMD void Flow::hop_component() {
       // The faces [a, b) of one run, by the kernel with (PL = false) or without flags.
       auto run_faces = [&](auto plain_kernel, int a, int b) {
         constexpr bool PL = decltype(plain_kernel)::value;
-        const FaceCoef R = face_coef<C>(A, i_lo, j, k);
+        // (x-index 0: inside the coefficient arrays of any axis; face_coef_x replaces the x entries)
+        const FaceCoef R = face_coef<C>(A, 0, j, k);
         const int va = std::max(a, i_lo), vb = std::min(b, i_hi);
         if (va < vb) {
           // (a copy that end_face below does not capture: with R itself, GCC left the runs with
@@ -982,7 +983,7 @@ POWDERSTREAM_FLAG_SELECT_SIMD void Flow::hop_component() {
       };
       auto shared_faces = [&](auto by, auto bz, int a, int b) {
         constexpr bool BY = decltype(by)::value, BZ = decltype(bz)::value;
-        const FaceCoef R = face_coef<C>(A, i_lo, j, k);
+        const FaceCoef R = face_coef<C>(A, 0, j, k);
         const int va = std::max(a, i_lo), vb = std::min(b, i_hi);
         // the high-side x fluxes of faces a..b-1 (vectorised where the offsets do not depend on
         // i, the row ends with their own), and the low-side one of face a as xb[a - 1] (the same
