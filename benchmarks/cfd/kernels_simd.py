@@ -40,6 +40,7 @@ import hashlib
 import json
 import os
 import platform
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -194,6 +195,12 @@ def write_md(rec: dict, path: Path) -> None:
                 L.append(f"| {k} | {tot['old/avx512'][k] / tot['new/avx512'][k]:.2f}x | "
                          f"{tot['new/avx2'][k] / tot['new/avx512'][k]:.2f}x | "
                          f"{tot['old/avx2'][k] / tot['old/avx512'][k]:.2f}x |")
+        rounds = s.get("momentum_per_round")
+        if rounds and len(rounds["new/avx2"]) > 1:  # within a round the two builds ran one after the other
+            L += ["", "| momentum sweep, old / new within each round | median | rounds |", "|---|---|---|"]
+            for isa in [n.split("/")[1] for n in rounds if n.startswith("new/")]:
+                q = [o / n for o, n in zip(rounds[f"old/{isa}"], rounds[f"new/{isa}"])]
+                L.append(f"| {isa} | {statistics.median(q):.2f}x | {', '.join(f'{x:.2f}' for x in q)} |")
         L += ["", f"Same bits on every instruction set (equal field hashes): new {s['same_bits_new_across_isas']}, "
               f"old {s['same_bits_old_across_isas']}.", ""]
     if rec.get("note"):  # what a comparison against another base is about (added to the JSON by hand)
@@ -245,10 +252,12 @@ def main() -> int:
     rec["stream"] = stream(Path(a.stream), cache)
     env = {**os.environ, "OMP_NUM_THREADS": "1"}
     res: dict = {c: {} for c in cases}
+    per_round: dict = {c: {n: [] for n in exes} for c in cases}  # momentum [s/step] of each round
     for rnd in range(a.rounds):
         for c, args in cases.items():
             for name, exe in exes.items():
                 out = json.loads(sh([str(exe), *args, str(a.steps), str(a.sittings)], env=env))
+                per_round[c][name].append(out["seconds_per_step"]["momentum"])
                 prev = res[c].get(name)
                 if prev is not None:  # best per phase over the rounds; the hash must repeat
                     if prev["hash"] != out["hash"]:
@@ -282,6 +291,7 @@ def main() -> int:
         s["same_bits_new_across_isas"] = len({b[f"new/{i}"]["hash"] for i in isas}) == 1
         s["same_bits_old_across_isas"] = len({b[f"old/{i}"]["hash"] for i in isas}) == 1
         s["cells"] = next(iter(builds.values()))["cells"]
+        s["momentum_per_round"] = per_round[c]
         summary[c] = s
     rec["results"] = summary
     out = Path(a.out)
