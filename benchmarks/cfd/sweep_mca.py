@@ -6,18 +6,19 @@ another one (an AVX-512 part, a shared host whose timings scatter). llvm-mca (LL
 code analyser) runs a loop's instructions through the scheduling model of a named CPU and
 reports the cycles one iteration takes in the steady state: no timing, so the same figure on any
 host and in any load. This script compiles `cpp/cfd/flow.cpp` for the avx2 path (the product's
-flags with `-march=x86-64-v3`) from this tree and from a base commit, finds in each component's
-sweep (`Flow::hop_component<C, true>`, van Leer limited, the parallel region that holds the plain
-runs' shared kernel, the x-flux pass and the runs with mirror flags) every innermost loop with a
-vector division (each limited flux has one), and prints per loop its instructions, divisions and
-cycles per iteration (4 faces) under each model, old against new.
+flags with `-march=x86-64-v3`; `--isa avx512`: x86-64-v4) from this tree and from a base commit,
+finds in each component's sweep (`Flow::hop_component<C, true>`, van Leer limited, the parallel
+region that holds the plain runs' shared kernel, the x-flux pass and the runs with mirror flags)
+every innermost loop with a vector division (each limited flux has one), and prints per loop its
+instructions, divisions and cycles per iteration (4 faces, 8 on avx512) under each model, old
+against new.
 
 A model is not the machine: it leaves out the caches and the memory (the sweep reads its arrays
 from L2 and DRAM), the loop's entry and the scalar ends of the rows. Read the ratios, which
 compare the same loop of two builds under the same model.
 
-    .venv/bin/python benchmarks/cfd/sweep_mca.py [--base baf3493] [--mcpu znver3 skylake]
-        [--out benchmarks/cfd/results/sweep_mca.json]
+    .venv/bin/python benchmarks/cfd/sweep_mca.py [--base baf3493] [--isa avx2|avx512]
+        [--mcpu znver3 skylake] [--out benchmarks/cfd/results/sweep_mca.json]
 
 Needs `llvm-mca` (Debian: package llvm, or llvm-mca-14 of llvm-14) and `objdump`.
 """
@@ -72,7 +73,7 @@ def sweep_functions(obj: Path) -> dict[int, list[tuple[int, str]]]:
     return funcs
 
 
-def division_loops(insns: list[tuple[int, str]]) -> list[list[str]]:
+def division_loops(insns: list[tuple[int, str]], reg: str = "ymm") -> list[list[str]]:
     """The innermost loops (a backward jump and the instructions from its target on, holding no
     other backward jump) that hold a vector division, as assembly llvm-mca reads."""
     at = {a: k for k, (a, _) in enumerate(insns)}
@@ -85,7 +86,7 @@ def division_loops(insns: list[tuple[int, str]]) -> list[list[str]]:
     loops = []
     for k0, k1 in inner:
         body = [t for _, t in insns[k0:k1 + 1]]
-        if not any(t.startswith("vdivpd") and "ymm" in t for t in body):
+        if not any(t.startswith("vdivpd") and reg in t for t in body):
             continue
         body[-1] = JUMP.match(body[-1]).group(1) + " .Lloop"
         # a jump out of the loop (none in these branch-free loops) would not assemble: drop it
@@ -104,13 +105,13 @@ def cycles(mca: str, body: list[str], mcpu: str, iterations: int = 300) -> float
     return total / iterations
 
 
-def analyse(src: Path, work: Path, tag: str, mca: str, mcpus: list[str]) -> list[dict]:
+def analyse(src: Path, work: Path, tag: str, mca: str, mcpus: list[str], isa: str = "avx2") -> list[dict]:
     obj = work / f"flow-{tag}.o"
-    subprocess.run(["g++", "-std=c++20", *PRODUCT_FLAGS, MARCH["avx2"], "-fopenmp", f"-I{src / 'cpp'}",
+    subprocess.run(["g++", "-std=c++20", *PRODUCT_FLAGS, MARCH[isa], "-fopenmp", f"-I{src / 'cpp'}",
                     "-c", str(src / "cpp/cfd/flow.cpp"), "-o", str(obj)], check=True)
     rows = []
     for comp, insns in sorted(sweep_functions(obj).items()):
-        for body in division_loops(insns):
+        for body in division_loops(insns, "zmm" if isa == "avx512" else "ymm"):
             divs = sum(t.startswith("vdivpd") for t in body)
             rows.append({"component": "uvw"[comp], "divisions": divs, "instructions": len(body),
                          "stack_operands": sum("(%rsp)" in t for t in body),
@@ -125,21 +126,24 @@ def kind(divs: int) -> str:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--base", default="baf3493", help="commit to compare with")
-    ap.add_argument("--mcpu", nargs="+", default=["znver3", "skylake"], help="llvm-mca CPU models")
+    ap.add_argument("--mcpu", nargs="+", default=None,
+                    help="llvm-mca CPU models (default: znver3 skylake for avx2, icelake-server skylake-avx512 for avx512)")
+    ap.add_argument("--isa", choices=["avx2", "avx512"], default="avx2", help="the path compiled")
     ap.add_argument("--out", default=None, help="JSON record")
     a = ap.parse_args()
+    a.mcpu = a.mcpu or (["icelake-server", "skylake-avx512"] if a.isa == "avx512" else ["znver3", "skylake"])
     mca = llvm_mca()
     rec = {"command": "python benchmarks/cfd/sweep_mca.py " + " ".join(sys.argv[1:]),
            "started": time.strftime("%Y-%m-%d %H:%M:%S UTC", time.gmtime()), "host": cpu_info(),
            "llvm_mca": next((ln.strip() for ln in subprocess.run([mca, "--version"], capture_output=True, text=True)
                              .stdout.splitlines() if "version" in ln), mca),
-           "base": a.base, "flags": [*PRODUCT_FLAGS, MARCH["avx2"]], "mcpu": a.mcpu}
+           "base": a.base, "isa": a.isa, "flags": [*PRODUCT_FLAGS, MARCH[a.isa]], "mcpu": a.mcpu}
     with tempfile.TemporaryDirectory() as tmp:
         work = Path(tmp)
         src = sources(a.base, work)
-        rec["old"] = analyse(src["old"], work, "old", mca, a.mcpu)
-        rec["new"] = analyse(src["new"], work, "new", mca, a.mcpu)
-    print(f"# The momentum sweep's division loops under llvm-mca ({rec['llvm_mca']}), avx2 path\n")
+        rec["old"] = analyse(src["old"], work, "old", mca, a.mcpu, a.isa)
+        rec["new"] = analyse(src["new"], work, "new", mca, a.mcpu, a.isa)
+    print(f"# The momentum sweep's division loops under llvm-mca ({rec['llvm_mca']}), {a.isa} path\n")
     print(f"Command: `{rec['command']}` ({rec['started']}); old = {a.base}, new = this tree.\n")
     h = rec["host"]
     print(f"Host (where it was compiled; the models' figures do not depend on it): {h['cpu']}, SIMD flags "
@@ -159,7 +163,8 @@ def main() -> None:
                                for m in a.mcpu)
             print(f"| {comp} | {kind(o['divisions'])} | {o['divisions']} | {o['instructions']} / "
                   f"{n['instructions']} | {cells} |")
-    print("\nCycles per iteration of the loop (4 faces), steady state; unpaired loops are in the JSON.")
+    lanes = 8 if a.isa == "avx512" else 4
+    print(f"\nCycles per iteration of the loop ({lanes} faces), steady state; unpaired loops are in the JSON.")
     if a.out:
         Path(a.out).write_text(json.dumps(rec, indent=1) + "\n")
         print(f"wrote {a.out}", file=sys.stderr)
