@@ -582,9 +582,9 @@ struct HopArgs {
 // idc and the 1/distances ihc_hi, ihc_lo; along T0 and T1 the weights tN, tS (twt), the 1/width
 // iht and the 1/distances idN, idS. Those of the two axes other than x are the same along a row:
 // the loops over a run (hop_face, x_flux, hop_face_shared) take them from one face_coef per run
-// and load only the x entries per face (face_coef_x). Read through the arrays in the loop, they were
-// loaded and broadcast again for every face, since the compiler cannot rule out that the loop's
-// stores change them.
+// and load only the x entries per face (face_coef_x). Read through the arrays inside the loop,
+// they would be loaded and broadcast again for every face: the compiler cannot rule out that the
+// loop's stores change them.
 struct FaceCoef {
   double tc, idc, ihc_hi, ihc_lo;
   double tN0, tS0, iht0, idN0, idS0;
@@ -603,17 +603,26 @@ inline __attribute__((always_inline)) FaceCoef face_coef(const HopArgs& A, int i
 // R (a face_coef of the row) with its x entries those of x-index i: x is the axis C of u, T1 of
 // v and T0 of w
 template <int C>
-inline __attribute__((always_inline)) FaceCoef face_coef_x(const HopArgs& A, const FaceCoef& R,
-                                                           int i) {
-  if constexpr (C == 0)
-    return {A.twc[i], A.idc[i], A.ihc[i], A.ihc[i - 1], R.tN0, R.tS0, R.iht0,
-            R.idN0,   R.idS0,   R.tN1,    R.tS1,        R.iht1, R.idN1, R.idS1};
-  else if constexpr (C == 1)
-    return {R.tc,   R.idc,  R.ihc_hi,      R.ihc_lo,  R.tN0,     R.tS0,         R.iht0,
-            R.idN0, R.idS0, A.twt1[i + 1], A.twt1[i], A.iht1[i], A.idt1[i + 1], A.idt1[i]};
-  else
-    return {R.tc,      R.idc,     R.ihc_hi,      R.ihc_lo,  A.twt0[i + 1], A.twt0[i], A.iht0[i],
-            A.idt0[i + 1], A.idt0[i], R.tN1,     R.tS1,     R.iht1,        R.idN1,    R.idS1};
+inline __attribute__((always_inline)) FaceCoef face_coef_x(const HopArgs& A, FaceCoef R, int i) {
+  if constexpr (C == 0) {
+    R.tc = A.twc[i];
+    R.idc = A.idc[i];
+    R.ihc_hi = A.ihc[i];
+    R.ihc_lo = A.ihc[i - 1];
+  } else if constexpr (C == 1) {
+    R.tN1 = A.twt1[i + 1];
+    R.tS1 = A.twt1[i];
+    R.iht1 = A.iht1[i];
+    R.idN1 = A.idt1[i + 1];
+    R.idS1 = A.idt1[i];
+  } else {
+    R.tN0 = A.twt0[i + 1];
+    R.tS0 = A.twt0[i];
+    R.iht0 = A.iht0[i];
+    R.idN0 = A.idt0[i + 1];
+    R.idS0 = A.idt0[i];
+  }
+  return R;
 }
 
 // Limited fluxes of face P, each as the product of the transport velocity and the limited value,
