@@ -601,28 +601,26 @@ inline __attribute__((always_inline)) FaceCoef face_coef(const HopArgs& A, int i
           A.twt1[j1],     A.iht1[j1],    A.idt1[j1 + 1], A.idt1[j1]};
 }
 // R (a face_coef of the row) with its x entries those of x-index i: x is the axis C of u, T1 of
-// v and T0 of w
+// v and T0 of w. Built field by field (aggregate initialisation), not as a modified copy of R:
+// GCC's aarch64 vectoriser gives up on a loop holding a whole-struct copy ("more than one data
+// ref in stmt"), which left the sweep's loops scalar on NEON.
 template <int C>
-inline __attribute__((always_inline)) FaceCoef face_coef_x(const HopArgs& A, FaceCoef R, int i) {
-  if constexpr (C == 0) {
-    R.tc = A.twc[i];
-    R.idc = A.idc[i];
-    R.ihc_hi = A.ihc[i];
-    R.ihc_lo = A.ihc[i - 1];
-  } else if constexpr (C == 1) {
-    R.tN1 = A.twt1[i + 1];
-    R.tS1 = A.twt1[i];
-    R.iht1 = A.iht1[i];
-    R.idN1 = A.idt1[i + 1];
-    R.idS1 = A.idt1[i];
-  } else {
-    R.tN0 = A.twt0[i + 1];
-    R.tS0 = A.twt0[i];
-    R.iht0 = A.iht0[i];
-    R.idN0 = A.idt0[i + 1];
-    R.idS0 = A.idt0[i];
-  }
-  return R;
+inline __attribute__((always_inline)) FaceCoef face_coef_x(const HopArgs& A, const FaceCoef& R,
+                                                           int i) {
+  if constexpr (C == 0)
+    return {.tc = A.twc[i], .idc = A.idc[i], .ihc_hi = A.ihc[i], .ihc_lo = A.ihc[i - 1],
+            .tN0 = R.tN0, .tS0 = R.tS0, .iht0 = R.iht0, .idN0 = R.idN0, .idS0 = R.idS0,
+            .tN1 = R.tN1, .tS1 = R.tS1, .iht1 = R.iht1, .idN1 = R.idN1, .idS1 = R.idS1};
+  else if constexpr (C == 1)
+    return {.tc = R.tc, .idc = R.idc, .ihc_hi = R.ihc_hi, .ihc_lo = R.ihc_lo,
+            .tN0 = R.tN0, .tS0 = R.tS0, .iht0 = R.iht0, .idN0 = R.idN0, .idS0 = R.idS0,
+            .tN1 = A.twt1[i + 1], .tS1 = A.twt1[i], .iht1 = A.iht1[i], .idN1 = A.idt1[i + 1],
+            .idS1 = A.idt1[i]};
+  else
+    return {.tc = R.tc, .idc = R.idc, .ihc_hi = R.ihc_hi, .ihc_lo = R.ihc_lo,
+            .tN0 = A.twt0[i + 1], .tS0 = A.twt0[i], .iht0 = A.iht0[i], .idN0 = A.idt0[i + 1],
+            .idS0 = A.idt0[i], .tN1 = R.tN1, .tS1 = R.tS1, .iht1 = R.iht1, .idN1 = R.idN1,
+            .idS1 = R.idS1};
 }
 
 // Limited fluxes of face P, each as the product of the transport velocity and the limited value,
@@ -1263,18 +1261,26 @@ POWDERSTREAM_FLAG_SELECT_SIMD void Flow::correct(const std::vector<double>& ph_i
           const double* __restrict Or = O + P0;
           long bad = 0;  // |u| <= DBL_MAX is false for NaN and inf
           double vm = 0.0, dm = 0.0;
+          // the loop once per kind of 1/distance: along x per face (X), else one per row; as one
+          // loop with `c == 0 ? dr[i] : idr` GCC keeps the conditional load on NEON, scalar
+          auto guarded = [&](auto along_x) {
+            constexpr bool X = decltype(along_x)::value;
 #pragma omp simd reduction(max : vm, dm) reduction(+ : bad)
-          for (int i = 0; i < mx; ++i) {
-            const double v = Tr[i] - (xr[i] - xw[i]) * (c == 0 ? dr[i] : idr) * ir[i];
-            const std::uint8_t f = fr[i];
-            const double u = (f & (kFixed | kDup)) ? Tr[i] : v;
-            Ur[i] = u;
-            const bool dup = (f & kDup) != 0;
-            const double a = std::fabs(u);
-            bad += (!dup && !(a <= 1.7976931348623157e308)) ? 1 : 0;
-            vm = std::max(vm, dup ? 0.0 : a);
-            dm = std::max(dm, (f & kNotSolved) ? 0.0 : std::fabs(u - Or[i]));
-          }
+            for (int i = 0; i < mx; ++i) {
+              const double v = Tr[i] - (xr[i] - xw[i]) * (X ? dr[i] : idr) * ir[i];
+              const std::uint8_t f = fr[i];
+              // (selects as bit blends: with `?:` the loop stays scalar on NEON, lanes.hpp)
+              const double u = blend((f & (kFixed | kDup)) != 0, Tr[i], v);
+              Ur[i] = u;
+              const bool dup = (f & kDup) != 0;
+              const double a = std::fabs(u);
+              bad += (!dup & !(a <= 1.7976931348623157e308)) ? 1 : 0;
+              vm = std::max(vm, blend(dup, 0.0, a));
+              dm = std::max(dm, blend((f & kNotSolved) != 0, 0.0, std::fabs(u - Or[i])));
+            }
+          };
+          if (c == 0) guarded(std::true_type{});
+          else guarded(std::false_type{});
           vmax = std::max(vmax, vm);
           dmax = std::max(dmax, dm);
           nbad += bad;

@@ -668,7 +668,7 @@ void Poisson::vcycle(int l) {
         const float* __restrict ir = id + P0;
         const int par = (j + k) & 1;  // the first red cell of the row (gs_row, colour 0)
 #pragma omp simd
-        for (int i = 0; i < nx; ++i) xr[i] = ((i & 1) == par) ? om * (br[i] * ir[i]) : 0.0f;
+        for (int i = 0; i < nx; ++i) xr[i] = blend((i & 1) == par, om * (br[i] * ir[i]), 0.0f);
       }
     } else if (s < 2 * nu) {
       // the first black half-sweep starts from x = 0 on black (stage 0): omega g exactly,

@@ -7,6 +7,7 @@
 #include <algorithm>
 #include <cmath>
 #include <stdexcept>
+#include <type_traits>
 
 #include "cfd/van_leer.hpp"
 
@@ -154,26 +155,33 @@ void ScalarTransport::fluxes_interior(int a) {
       const int fa = a == 1 ? j : k;  // the face index along a for a = 1, 2
       const double id_row = a == 0 ? 0.0 : ida[fa];
       const double wl_row = a == 0 ? 0.0 : wla[fa];
+      // the loop once per kind of axis (along x the area and the weights vary per face): as one
+      // loop with `a == 0 ? ... : ...` GCC keeps conditional loads on NEON, scalar
+      auto row = [&](auto along_x) {
+        constexpr bool X = decltype(along_x)::value;
 #pragma omp simd
-      for (int i = ilo; i < ihi; ++i) {
-        const double area = a == 0 ? area_row : area_row * hxr[i];
-        const double idd = a == 0 ? idx[i] : id_row;
-        const double wl = a == 0 ? wlx[i] : wl_row;
-        const double F = Vr[i] * area;
-        const std::uint8_t m = Mr[i];
-        const double cL = Cr[i - s], cH = Cr[i];
-        // both second neighbours loaded (in the padded range for these faces) and every select
-        // a bit blend (lanes.hpp): no branch, so the loop vectorises without 512-bit masks
-        const double cLL = blend((m & kLimPos) != 0, Cr[i - 2 * s], cL);
-        const double cHH = blend((m & kLimNeg) != 0, Cr[i + s], cH);
-        const bool pos = F >= 0.0;
-        // van Leer from the upwind side of F; theta = weight of the downwind cell
-        const double cf = van_leer(blend(pos, cL, cH), blend(pos, cH, cL), blend(pos, cLL, cHH),
-                                   blend(pos, 1.0 - wl, wl));
-        const double adv = blend((m & kAdv) != 0, F * cf, 0.0);
-        const double dif = blend((m & kDiff) != 0, Dm * area * idd * (cH - cL), 0.0);
-        Fr[i] = adv - dif;
-      }
+        for (int i = ilo; i < ihi; ++i) {
+          const double area = X ? area_row : area_row * hxr[i];
+          const double idd = X ? idx[i] : id_row;
+          const double wl = X ? wlx[i] : wl_row;
+          const double F = Vr[i] * area;
+          const std::uint8_t m = Mr[i];
+          const double cL = Cr[i - s], cH = Cr[i];
+          // both second neighbours loaded (in the padded range for these faces) and every select
+          // a bit blend (lanes.hpp): no branch, so the loop vectorises without 512-bit masks
+          const double cLL = blend((m & kLimPos) != 0, Cr[i - 2 * s], cL);
+          const double cHH = blend((m & kLimNeg) != 0, Cr[i + s], cH);
+          const bool pos = F >= 0.0;
+          // van Leer from the upwind side of F; theta = weight of the downwind cell
+          const double cf = van_leer(blend(pos, cL, cH), blend(pos, cH, cL), blend(pos, cLL, cHH),
+                                     blend(pos, 1.0 - wl, wl));
+          const double adv = blend((m & kAdv) != 0, F * cf, 0.0);
+          const double dif = blend((m & kDiff) != 0, Dm * area * idd * (cH - cL), 0.0);
+          Fr[i] = adv - dif;
+        }
+      };
+      if (a == 0) row(std::true_type{});
+      else row(std::false_type{});
     }
   (void)s;
 }

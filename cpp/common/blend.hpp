@@ -28,4 +28,15 @@ inline __attribute__((always_inline)) double blend(bool c, double a, double b) {
 #endif
 }
 
+// The same for floats (the pressure solver's single-precision V-cycle).
+inline __attribute__((always_inline)) float blend(bool c, float a, float b) {
+#if defined(__x86_64__) && !defined(__AVX__)
+  return c ? a : b;
+#else
+  const std::uint32_t m = 0u - static_cast<std::uint32_t>(c);
+  return std::bit_cast<float>((std::bit_cast<std::uint32_t>(a) & m) |
+                              (std::bit_cast<std::uint32_t>(b) & ~m));
+#endif
+}
+
 }  // namespace powderstream
