@@ -1,0 +1,167 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""Which of the gas solver's `omp simd` loops the compiler vectorises, on every SIMD path.
+
+Every loop of the gas solver's row kernels that the sources mark `#pragma omp simd` (the momentum
+sweep, the face forces, the right-hand side, the correction, the pressure smoother, restriction,
+prolongation and CG passes, the species transport) is meant to run on vectors. Whether it does is
+the compiler's decision, and it differs between targets: a select left as a branch vectorises
+only with AVX-512's masks, a conditional load or a whole-struct copy in the loop keeps it scalar
+on NEON. The bit-identity tests cannot see that (a scalar loop gives the same bits), and a timing
+needs the machine. This script compiles `cpp/cfd/flow.cpp`, `poisson.cpp` and
+`scalar_transport.cpp` with the product's flags for each path (x86-64 baseline, avx2 =
+x86-64-v3, avx512 = x86-64-v4, and aarch64 NEON = armv8-a with the cross compiler where it is
+installed), reads GCC's `-fopt-info-vec-optimized` report, and lists per marked loop the vector
+width it got, or "scalar". No timing: the table is the same on any host and under any load.
+
+    .venv/bin/python benchmarks/build/vector_loops.py [--record benchmarks/build/results/vector_loops.md]
+
+tests/test_vectorised_loops.py asserts that every marked loop is vectorised on avx2, avx512 and
+aarch64. On the x86 baseline (SSE2 without AVX) the selects stay plain `?:` by design
+(cpp/common/blend.hpp), and some of those loops are scalar there; the table shows which.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import re
+import shutil
+import subprocess
+import sys
+import tempfile
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[2]
+SOURCES = ["cpp/cfd/flow.cpp", "cpp/cfd/poisson.cpp", "cpp/cfd/scalar_transport.cpp"]
+# the product's flags (CMakeLists.txt: POWDERSTREAM_CXX_FLAGS less the warnings) and OpenMP
+FLAGS = ["-std=c++20", "-O3", "-ffp-contract=off", "-fno-trapping-math", "-fopenmp"]
+TARGETS = {"baseline": ("g++", "-march=x86-64"), "avx2": ("g++", "-march=x86-64-v3"),
+           "avx512": ("g++", "-march=x86-64-v4"), "aarch64": ("aarch64-linux-gnu-g++", "-march=armv8-a")}
+# A marked loop's report names a line of the loop (the compiler's choice: the loop statement, a
+# statement of its body, or the pragma with the loop inlined from a lambda): the lines from the
+# pragma on, up to the next pragma and at most this many.
+SPAN = 8
+REPORT = re.compile(r"(?P<file>[\w./-]+\.cpp):(?P<line>\d+):\d+: optimized: loop vectorized using (?P<bytes>\d+) byte vectors")
+
+
+def available(target: str) -> bool:
+    compiler, _ = TARGETS[target]
+    if shutil.which(compiler) is None:
+        return False
+    # the x86 targets need an x86-64 compiler (the host's g++)
+    machine = subprocess.run([compiler, "-dumpmachine"], capture_output=True, text=True).stdout
+    return machine.startswith("aarch64") if target == "aarch64" else machine.startswith("x86_64")
+
+
+def marked_loops(source: str) -> list[tuple[int, str]]:
+    """(line of the pragma, the loop statement) of every `#pragma omp simd` of a source."""
+    lines = (ROOT / source).read_text().splitlines()
+    return [(k + 1, lines[k + 1].strip() if k + 1 < len(lines) else "")
+            for k, text in enumerate(lines) if text.strip().startswith("#pragma omp simd")]
+
+
+def function_of(source: str, line: int) -> str:
+    """The function a line lies in: the last definition line above it that starts in column 0."""
+    lines = (ROOT / source).read_text().splitlines()
+    for k in range(line - 1, -1, -1):
+        t = lines[k]
+        if t and not t[0].isspace() and "(" in t and not t.startswith(("//", "#", "}")):
+            m = re.search(r"([\w:~]+)\s*\(", t.replace("POWDERSTREAM_FLAG_SELECT_SIMD", ""))
+            return m.group(1) if m else t.strip()
+    return ""
+
+
+def vector_report(target: str, source: str, work: Path) -> dict[int, int]:
+    """Line -> widest vector (bytes) of the loops GCC vectorised in one source for one target."""
+    compiler, march = TARGETS[target]
+    out = work / f"{target}-{Path(source).stem}.txt"
+    subprocess.run([compiler, *FLAGS, march, f"-I{ROOT / 'cpp'}", "-c", str(ROOT / source), "-o", "/dev/null",
+                    f"-fopt-info-vec-optimized={out}"], check=True, capture_output=True)
+    found: dict[int, int] = {}
+    for m in REPORT.finditer(out.read_text()):
+        if Path(m["file"]).name == Path(source).name:
+            found[int(m["line"])] = max(found.get(int(m["line"]), 0), int(m["bytes"]))
+    return found
+
+
+def loop_widths(targets: list[str], jobs: int = 2) -> list[dict]:
+    """Per marked loop: source, line, function, statement and the vector bytes per target (0: scalar)."""
+    with tempfile.TemporaryDirectory() as tmp, ThreadPoolExecutor(jobs) as pool:
+        work = Path(tmp)
+        futures = {(t, s): pool.submit(vector_report, t, s, work) for t in targets for s in SOURCES}
+        reports = {key: f.result() for key, f in futures.items()}
+    rows = []
+    for s in SOURCES:
+        loops = marked_loops(s)
+        for k, (line, stmt) in enumerate(loops):
+            end = min(loops[k + 1][0] if k + 1 < len(loops) else line + SPAN, line + SPAN)
+            widths = {t: max([b for ln, b in reports[(t, s)].items() if line <= ln < end], default=0)
+                      for t in targets}
+            rows.append({"source": s, "line": line, "function": function_of(s, line), "loop": stmt,
+                         "bytes": widths})
+    return rows
+
+
+def compiler_versions(targets: list[str]) -> dict[str, str]:
+    return {t: subprocess.run([TARGETS[t][0], "--version"], capture_output=True, text=True).stdout.splitlines()[0]
+            for t in targets}
+
+
+def host() -> str:
+    model, flags = "", []
+    info = Path("/proc/cpuinfo")
+    for line in (info.read_text().splitlines() if info.exists() else []):
+        if line.startswith("model name") and not model:
+            model = line.split(":", 1)[1].strip()
+        if line.startswith("flags") and not flags:
+            have = line.split(":", 1)[1].split()
+            flags = [f for f in ("sse2", "avx", "avx2", "fma", "avx512f") if f in have]
+    load = ", ".join(f"{x:.2f}" for x in os.getloadavg())
+    return (f"Host: {model or platform.machine()}, SIMD flags {' '.join(flags) or '-'}, {os.cpu_count()} cores, "
+            f"load average {load}; the table depends on the compilers, not on the host.")
+
+
+def render(rows: list[dict], targets: list[str], command: str) -> str:
+    vers = compiler_versions(targets)
+    L = ["# The gas solver's `omp simd` loops: vectorised on which path?", "",
+         f"Command: `{command}`", "", host(), "",
+         "Compilers: " + "; ".join(f"{t}: {vers[t]} `{TARGETS[t][1]}`" for t in targets) + ". "
+         f"Flags: `{' '.join(FLAGS)}` (the product's). A compiler report, not a timing: the same on any host and "
+         "under any load. Each cell: the widest vector GCC used for the loop (bytes; 16 = SSE2 or NEON, 32 = AVX2, "
+         "64 = AVX-512), or **scalar**.", "",
+         "| source | line | function | loop | " + " | ".join(targets) + " |",
+         "|---|---|---|---|" + "---|" * len(targets)]
+    for r in rows:
+        cells = [str(r["bytes"][t]) if r["bytes"][t] else "**scalar**" for t in targets]
+        loop = r["loop"].replace("|", "\\|")
+        if len(loop) > 60:
+            loop = loop[:57] + "..."
+        L.append(f"| `{Path(r['source']).name}` | {r['line']} | `{r['function']}` | `{loop}` | " + " | ".join(cells) + " |")
+    counts = {t: sum(1 for r in rows if r["bytes"][t]) for t in targets}
+    L += ["", "Vectorised: " + ", ".join(f"{t} {counts[t]} of {len(rows)}" for t in targets) + ".", ""]
+    return "\n".join(L) + "\n"
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--record", type=Path, help="write the Markdown table here")
+    ap.add_argument("--targets", nargs="+", default=list(TARGETS), choices=list(TARGETS))
+    a = ap.parse_args()
+    targets = [t for t in a.targets if available(t)]
+    missing = sorted(set(a.targets) - set(targets))
+    if missing:
+        print(f"vector_loops.py: no compiler for {', '.join(missing)} here (skipped)", file=sys.stderr)
+    rows = loop_widths(targets)
+    text = render(rows, targets, "python benchmarks/build/vector_loops.py" + (f" --record {a.record}" if a.record else ""))
+    if a.record:
+        old = a.record.read_text() if a.record.exists() else ""
+        reading = old[old.index("## Reading"):] if "## Reading" in old else ""
+        a.record.write_text(text + ("\n" + reading if reading else ""))
+    print(text)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

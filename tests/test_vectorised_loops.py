@@ -1,0 +1,69 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""Every loop of the gas solver that the sources mark `#pragma omp simd` is vectorised on the avx2
+and avx512 paths and on aarch64 (NEON), by GCC's own report (benchmarks/build/vector_loops.py:
+cpp/cfd/flow.cpp, poisson.cpp and scalar_transport.cpp compiled with the product's flags per
+target). A loop that falls back to scalar code gives the same bits, so the bit-identity tests
+cannot see it; this one fails instead, naming the loop and the path. aarch64 needs the cross
+compiler (aarch64-linux-gnu-g++, which .ci/run installs) and is skipped without it; the x86
+targets need an x86-64 g++. The x86 baseline path (SSE2) keeps plain selects by design and is
+not asserted (the record shows it: benchmarks/build/results/vector_loops.md)."""
+
+from __future__ import annotations
+
+import importlib.util
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+_spec = importlib.util.spec_from_file_location("vector_loops", ROOT / "benchmarks/build/vector_loops.py")
+vector_loops = importlib.util.module_from_spec(_spec)
+_spec.loader.exec_module(vector_loops)
+
+ASSERTED = ["avx2", "avx512", "aarch64"]
+
+
+@pytest.fixture(scope="module")
+def widths():
+    targets = [t for t in ASSERTED if vector_loops.available(t)]
+    return targets, vector_loops.loop_widths(targets)
+
+
+@pytest.mark.parametrize("target", ASSERTED)
+def test_every_marked_loop_is_vectorised(target, widths):
+    targets, rows = widths
+    if target not in targets:
+        pytest.skip(f"no compiler for {target} here ({vector_loops.TARGETS[target][0]})")
+    assert len(rows) >= 20  # the marked loops were found (flow.cpp, poisson.cpp, scalar_transport.cpp)
+    scalar = [f"{Path(r['source']).name}:{r['line']} ({r['function']}: {r['loop']})"
+              for r in rows if r["bytes"][target] == 0]
+    assert not scalar, f"scalar on {target}: " + "; ".join(scalar)
+    # the vector width is the path's: 32 bytes on avx2, 64 on avx512 (GCC may prefer 32 for a few
+    # loops there), 16 on NEON
+    widest = max(r["bytes"][target] for r in rows)
+    assert widest == {"avx2": 32, "avx512": 64, "aarch64": 16}[target]
+
+
+def test_a_scalar_loop_is_reported(tmp_path, monkeypatch):
+    """The check itself: a marked loop with a branch on a value computed only for it (the form that
+    kept the momentum sweep scalar at 256 bits) is reported scalar on avx2."""
+    if not vector_loops.available("avx2"):
+        pytest.skip("no x86-64 g++ here")
+    src = tmp_path / "cpp" / "probe.cpp"
+    src.parent.mkdir()
+    src.write_text(
+        "#include <cmath>\n"
+        "void probe(double* __restrict y, const double* __restrict x, int n) {\n"
+        "#pragma omp simd\n"
+        "  for (int i = 0; i < n; ++i) {\n"
+        "    const double q = std::sqrt(x[i]) / x[i];\n"
+        "    if (x[i] > 0.0) y[i] = q; else y[i] = 0.0;\n"
+        "  }\n"
+        "#pragma omp simd\n"
+        "  for (int i = 0; i < n; ++i) y[i] += 2.0 * x[i];\n"
+        "}\n")
+    monkeypatch.setattr(vector_loops, "ROOT", tmp_path)
+    monkeypatch.setattr(vector_loops, "SOURCES", ["cpp/probe.cpp"])
+    monkeypatch.setattr(vector_loops, "FLAGS", [f for f in vector_loops.FLAGS if f != "-fno-trapping-math"])
+    rows = vector_loops.loop_widths(["avx2"], jobs=1)
+    assert [r["bytes"]["avx2"] for r in rows] == [0, 32]
