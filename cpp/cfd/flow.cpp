@@ -1269,7 +1269,7 @@ POWDERSTREAM_FLAG_SELECT_SIMD void Flow::correct(const std::vector<double>& ph_i
             for (int i = 0; i < mx; ++i) {
               const double v = Tr[i] - (xr[i] - xw[i]) * (X ? dr[i] : idr) * ir[i];
               const std::uint8_t f = fr[i];
-              // (selects as bit blends: with `?:` the loop stays scalar on NEON, lanes.hpp)
+              // (selects as bit blends: with `?:` the loop stays scalar on NEON, common/blend.hpp)
               const double u = blend((f & (kFixed | kDup)) != 0, Tr[i], v);
               Ur[i] = u;
               const bool dup = (f & kDup) != 0;
