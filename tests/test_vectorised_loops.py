@@ -1,8 +1,9 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
-"""Every loop of the gas solver that the sources mark `#pragma omp simd` is vectorised on the avx2
-and avx512 paths and on aarch64 (NEON), by GCC's own report (benchmarks/build/vector_loops.py:
-cpp/cfd/flow.cpp, poisson.cpp and scalar_transport.cpp compiled with the product's flags per
-target). A loop that falls back to scalar code gives the same bits, so the bit-identity tests
+"""Every loop of the gas solver and of the DEM's time integration that the sources mark
+`#pragma omp simd`, and the DEM's batched contact pass, is vectorised on the avx2 and avx512 paths
+and on aarch64 (NEON), by GCC's own report (benchmarks/build/vector_loops.py: cpp/cfd/flow.cpp,
+poisson.cpp, scalar_transport.cpp and cpp/dem/stepping.cpp, multirate.cpp, forces.cpp compiled
+with the product's flags per target). A loop that falls back to scalar code gives the same bits, so the bit-identity tests
 cannot see it; this one fails instead, naming the loop and the path. aarch64 needs the cross
 compiler (aarch64-linux-gnu-g++, which .ci/run installs) and is skipped without it; the x86
 targets need an x86-64 g++. The x86 baseline path (SSE2) keeps plain selects by design and is
@@ -34,7 +35,7 @@ def test_every_marked_loop_is_vectorised(target, widths):
     targets, rows = widths
     if target not in targets:
         pytest.skip(f"no compiler for {target} here ({vector_loops.TARGETS[target][0]})")
-    assert len(rows) >= 20  # the marked loops were found (flow.cpp, poisson.cpp, scalar_transport.cpp)
+    assert len(rows) >= 30  # the loops were found (28 in the gas solver, 5 in the DEM)
     scalar = [f"{Path(r['source']).name}:{r['line']} ({r['function']}: {r['loop']})"
               for r in rows if r["bytes"][target] == 0]
     assert not scalar, f"scalar on {target}: " + "; ".join(scalar)
@@ -63,7 +64,7 @@ def test_a_scalar_loop_is_reported(tmp_path, monkeypatch):
         "  for (int i = 0; i < n; ++i) y[i] += 2.0 * x[i];\n"
         "}\n")
     monkeypatch.setattr(vector_loops, "ROOT", tmp_path)
-    monkeypatch.setattr(vector_loops, "SOURCES", ["cpp/probe.cpp"])
+    monkeypatch.setattr(vector_loops, "SOURCES", {"cpp/probe.cpp": []})
     monkeypatch.setattr(vector_loops, "FLAGS", [f for f in vector_loops.FLAGS if f != "-fno-trapping-math"])
     rows = vector_loops.loop_widths(["avx2"], jobs=1)
     assert [r["bytes"]["avx2"] for r in rows] == [0, 32]

@@ -1,22 +1,25 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
-"""Which of the gas solver's `omp simd` loops the compiler vectorises, on every SIMD path.
+"""Which of the solvers' hot loops the compiler vectorises, on every SIMD path.
 
-Every loop of the gas solver's row kernels that the sources mark `#pragma omp simd` (the momentum
-sweep, the face forces, the right-hand side, the correction, the pressure smoother, restriction,
-prolongation and CG passes, the species transport) is meant to run on vectors. Whether it does is
+Every loop of the gas solver's row kernels and of the DEM's time integration that the sources
+mark `#pragma omp simd` (the momentum sweep, the face forces, the right-hand side, the
+correction, the pressure smoother, restriction, prolongation and CG passes, the species
+transport; the DEM's drift and kick passes), and the DEM's batched contact pass (vectorised by the
+compiler without the mark, see cpp/dem/forces.cpp), is meant to run on vectors. Whether it does is
 the compiler's decision, and it differs between targets: a select left as a branch vectorises
 only with AVX-512's masks, a conditional load or a whole-struct copy in the loop keeps it scalar
 on NEON. The bit-identity tests cannot see that (a scalar loop gives the same bits), and a timing
-needs the machine. This script compiles `cpp/cfd/flow.cpp`, `poisson.cpp` and
-`scalar_transport.cpp` with the product's flags for each path (x86-64 baseline, avx2 =
+needs the machine. This script compiles `cpp/cfd/flow.cpp`, `poisson.cpp`,
+`scalar_transport.cpp` and `cpp/dem/stepping.cpp`, `multirate.cpp`, `forces.cpp` with the
+product's flags (the DEM module's with -fno-math-errno, CMakeLists.txt) for each path (x86-64 baseline, avx2 =
 x86-64-v3, avx512 = x86-64-v4, and aarch64 NEON = armv8-a with the cross compiler where it is
-installed), reads GCC's `-fopt-info-vec-optimized` report, and lists per marked loop the vector
+installed), reads GCC's `-fopt-info-vec-optimized` report, and lists per loop the vector
 width it got, or "scalar". No timing: the table is the same on any host and under any load.
 
     .venv/bin/python benchmarks/build/vector_loops.py [--record benchmarks/build/results/vector_loops.md]
 
-tests/test_vectorised_loops.py asserts that every marked loop is vectorised on avx2, avx512 and
-aarch64. On the x86 baseline (SSE2 without AVX) the selects stay plain `?:` by design
+tests/test_vectorised_loops.py asserts that every one of these loops is vectorised on avx2,
+avx512 and aarch64. On the x86 baseline (SSE2 without AVX) the selects stay plain `?:` by design
 (cpp/common/blend.hpp), and some of those loops are scalar there; the table shows which.
 """
 
@@ -34,7 +37,13 @@ from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[2]
-SOURCES = ["cpp/cfd/flow.cpp", "cpp/cfd/poisson.cpp", "cpp/cfd/scalar_transport.cpp"]
+# each source with the flags its module adds (CMakeLists.txt)
+SOURCES = {"cpp/cfd/flow.cpp": [], "cpp/cfd/poisson.cpp": [], "cpp/cfd/scalar_transport.cpp": [],
+           "cpp/dem/stepping.cpp": ["-fno-math-errno"], "cpp/dem/multirate.cpp": ["-fno-math-errno"],
+           "cpp/dem/forces.cpp": ["-fno-math-errno"]}
+# Loops the compiler vectorises without the mark (omp simd would block it there): the source and
+# the text of the loop's first line, which must occur once in it
+UNMARKED = [("cpp/dem/forces.cpp", "for (int m = 0; m < nt; ++m) {")]
 # the product's flags (CMakeLists.txt: POWDERSTREAM_CXX_FLAGS less the warnings) and OpenMP
 FLAGS = ["-std=c++20", "-O3", "-ffp-contract=off", "-fno-trapping-math", "-fopenmp"]
 TARGETS = {"baseline": ("g++", "-march=x86-64"), "avx2": ("g++", "-march=x86-64-v3"),
@@ -56,10 +65,18 @@ def available(target: str) -> bool:
 
 
 def marked_loops(source: str) -> list[tuple[int, str]]:
-    """(line of the pragma, the loop statement) of every `#pragma omp simd` of a source."""
+    """(line of the pragma, the loop statement) of every `#pragma omp simd` of a source, and (its
+    line, the statement) of each UNMARKED loop of it, in line order."""
     lines = (ROOT / source).read_text().splitlines()
-    return [(k + 1, lines[k + 1].strip() if k + 1 < len(lines) else "")
-            for k, text in enumerate(lines) if text.strip().startswith("#pragma omp simd")]
+    loops = [(k + 1, lines[k + 1].strip() if k + 1 < len(lines) else "")
+             for k, text in enumerate(lines) if text.strip().startswith("#pragma omp simd")]
+    for src, text in UNMARKED:
+        if src == source:
+            at = [k + 1 for k, t in enumerate(lines) if t.strip() == text]
+            if len(at) != 1:
+                raise ValueError(f"{source}: the loop `{text}` occurs {len(at)} times")
+            loops.append((at[0], text))
+    return sorted(loops)
 
 
 def function_of(source: str, line: int) -> str:
@@ -77,7 +94,8 @@ def vector_report(target: str, source: str, work: Path) -> dict[int, int]:
     """Line -> widest vector (bytes) of the loops GCC vectorised in one source for one target."""
     compiler, march = TARGETS[target]
     out = work / f"{target}-{Path(source).stem}.txt"
-    subprocess.run([compiler, *FLAGS, march, f"-I{ROOT / 'cpp'}", "-c", str(ROOT / source), "-o", "/dev/null",
+    subprocess.run([compiler, *FLAGS, *SOURCES.get(source, []), march, f"-I{ROOT / 'cpp'}", "-c", str(ROOT / source),
+                    "-o", "/dev/null",
                     f"-fopt-info-vec-optimized={out}"], check=True, capture_output=True)
     found: dict[int, int] = {}
     for m in REPORT.finditer(out.read_text()):
@@ -125,10 +143,11 @@ def host() -> str:
 
 def render(rows: list[dict], targets: list[str], command: str) -> str:
     vers = compiler_versions(targets)
-    L = ["# The gas solver's `omp simd` loops: vectorised on which path?", "",
+    L = ["# The solvers' hot loops: vectorised on which path?", "",
          f"Command: `{command}`", "", host(), "",
          "Compilers: " + "; ".join(f"{t}: {vers[t]} `{TARGETS[t][1]}`" for t in targets) + ". "
-         f"Flags: `{' '.join(FLAGS)}` (the product's). A compiler report, not a timing: the same on any host and "
+         f"Flags: `{' '.join(FLAGS)}` (the product's; the DEM's sources also `-fno-math-errno`). The loops: every "
+         "`#pragma omp simd` loop of the sources, and the DEM's batched contact pass (`forces.cpp`, unmarked). A compiler report, not a timing: the same on any host and "
          "under any load. Each cell: the widest vector GCC used for the loop (bytes; 16 = SSE2 or NEON, 32 = AVX2, "
          "64 = AVX-512), or **scalar**.", "",
          "| source | line | function | loop | " + " | ".join(targets) + " |",
