@@ -13,8 +13,9 @@ needs the machine. This script compiles `cpp/cfd/flow.cpp`, `poisson.cpp`,
 `scalar_transport.cpp` and `cpp/dem/stepping.cpp`, `multirate.cpp`, `forces.cpp` with the
 product's flags (the DEM module's with -fno-math-errno, CMakeLists.txt) for each path (x86-64 baseline, avx2 =
 x86-64-v3, avx512 = x86-64-v4, and aarch64 NEON = armv8-a with the cross compiler where it is
-installed), reads GCC's `-fopt-info-vec-optimized` report, and lists per loop the vector
-width it got, or "scalar". No timing: the table is the same on any host and under any load.
+installed), reads GCC's `-fopt-info-vec-all` report, and lists per loop the
+vector width it got, or "scalar", and whether another compiled version of it (a template, a
+generic lambda) stayed scalar. No timing: the table is the same on any host and under any load.
 
     .venv/bin/python benchmarks/build/vector_loops.py [--record benchmarks/build/results/vector_loops.md]
 
@@ -52,7 +53,10 @@ TARGETS = {"baseline": ("g++", "-march=x86-64"), "avx2": ("g++", "-march=x86-64-
 # statement of its body, or the pragma with the loop inlined from a lambda): the lines from the
 # pragma on, up to the next pragma and at most this many.
 SPAN = 8
-REPORT = re.compile(r"(?P<file>[\w./-]+\.cpp):(?P<line>\d+):\d+: optimized: loop vectorized using (?P<bytes>\d+) byte vectors")
+REPORT = re.compile(r"(?P<file>[\w./-]+\.cpp):(?P<line>\d+):(?P<col>\d+): optimized: loop vectorized using (?P<bytes>\d+) byte vectors")
+# A loop compiled more than once (a template, a generic lambda, an unswitched condition) has one
+# report per version at the same line and column; a version left scalar says why there.
+MISSED = re.compile(r"(?P<file>[\w./-]+\.cpp):(?P<line>\d+):(?P<col>\d+): missed: not vectorized: (?P<why>.*)")
 
 
 def available(target: str) -> bool:
@@ -90,18 +94,23 @@ def function_of(source: str, line: int) -> str:
     return ""
 
 
-def vector_report(target: str, source: str, work: Path) -> dict[int, int]:
-    """Line -> widest vector (bytes) of the loops GCC vectorised in one source for one target."""
+def vector_report(target: str, source: str, work: Path) -> tuple[dict[int, int], dict[int, str]]:
+    """For one source and target: line -> widest vector (bytes) of the loops GCC vectorised, and
+    line -> why another version of such a loop (the same line and column) stayed scalar."""
     compiler, march = TARGETS[target]
     out = work / f"{target}-{Path(source).stem}.txt"
+    # (one report file: GCC writes only one of several -fopt-info files)
     subprocess.run([compiler, *FLAGS, *SOURCES.get(source, []), march, f"-I{ROOT / 'cpp'}", "-c", str(ROOT / source),
-                    "-o", "/dev/null",
-                    f"-fopt-info-vec-optimized={out}"], check=True, capture_output=True)
+                    "-o", "/dev/null", f"-fopt-info-vec-all={out}"], check=True, capture_output=True)
+    text = out.read_text()
+    mine = lambda m: Path(m["file"]).name == Path(source).name  # noqa: E731
     found: dict[int, int] = {}
-    for m in REPORT.finditer(out.read_text()):
-        if Path(m["file"]).name == Path(source).name:
-            found[int(m["line"])] = max(found.get(int(m["line"]), 0), int(m["bytes"]))
-    return found
+    at = set()
+    for m in filter(mine, REPORT.finditer(text)):
+        found[int(m["line"])] = max(found.get(int(m["line"]), 0), int(m["bytes"]))
+        at.add((m["line"], m["col"]))
+    scalar = {int(m["line"]): m["why"] for m in filter(mine, MISSED.finditer(text)) if (m["line"], m["col"]) in at}
+    return found, scalar
 
 
 def loop_widths(targets: list[str], jobs: int = 2) -> list[dict]:
@@ -115,10 +124,12 @@ def loop_widths(targets: list[str], jobs: int = 2) -> list[dict]:
         loops = marked_loops(s)
         for k, (line, stmt) in enumerate(loops):
             end = min(loops[k + 1][0] if k + 1 < len(loops) else line + SPAN, line + SPAN)
-            widths = {t: max([b for ln, b in reports[(t, s)].items() if line <= ln < end], default=0)
+            widths = {t: max([b for ln, b in reports[(t, s)][0].items() if line <= ln < end], default=0)
+                      for t in targets}
+            scalar = {t: next((why for ln, why in reports[(t, s)][1].items() if line <= ln < end), "")
                       for t in targets}
             rows.append({"source": s, "line": line, "function": function_of(s, line), "loop": stmt,
-                         "bytes": widths})
+                         "bytes": widths, "scalar_version": scalar})
     return rows
 
 
@@ -149,17 +160,20 @@ def render(rows: list[dict], targets: list[str], command: str) -> str:
          f"Flags: `{' '.join(FLAGS)}` (the product's; the DEM's sources also `-fno-math-errno`). The loops: every "
          "`#pragma omp simd` loop of the sources, and the DEM's batched contact pass (`forces.cpp`, unmarked). A compiler report, not a timing: the same on any host and "
          "under any load. Each cell: the widest vector GCC used for the loop (bytes; 16 = SSE2 or NEON, 32 = AVX2, "
-         "64 = AVX-512), or **scalar**.", "",
+         "64 = AVX-512), or **scalar**; \"+ scalar\" where another compiled version of the loop (a template, a "
+         "generic lambda) stayed scalar.", "",
          "| source | line | function | loop | " + " | ".join(targets) + " |",
          "|---|---|---|---|" + "---|" * len(targets)]
     for r in rows:
-        cells = [str(r["bytes"][t]) if r["bytes"][t] else "**scalar**" for t in targets]
+        cells = [(str(r["bytes"][t]) + (" + scalar" if r["scalar_version"][t] else "")) if r["bytes"][t]
+                 else "**scalar**" for t in targets]
         loop = r["loop"].replace("|", "\\|")
         if len(loop) > 60:
             loop = loop[:57] + "..."
         L.append(f"| `{Path(r['source']).name}` | {r['line']} | `{r['function']}` | `{loop}` | " + " | ".join(cells) + " |")
-    counts = {t: sum(1 for r in rows if r["bytes"][t]) for t in targets}
-    L += ["", "Vectorised: " + ", ".join(f"{t} {counts[t]} of {len(rows)}" for t in targets) + ".", ""]
+    counts = {t: sum(1 for r in rows if r["bytes"][t] and not r["scalar_version"][t]) for t in targets}
+    L += ["", "Vectorised in every compiled version: " + ", ".join(f"{t} {counts[t]} of {len(rows)}" for t in targets)
+          + ".", ""]
     return "\n".join(L) + "\n"
 
 
