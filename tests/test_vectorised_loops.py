@@ -1,10 +1,11 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
 """Every loop of the gas solver and of the DEM's time integration that the sources mark
 `#pragma omp simd`, and the DEM's batched contact pass, is vectorised on the avx2 and avx512 paths
-and on aarch64 (NEON), by GCC's own report (benchmarks/build/vector_loops.py: cpp/cfd/flow.cpp,
-poisson.cpp, scalar_transport.cpp and cpp/dem/stepping.cpp, multirate.cpp, forces.cpp compiled
-with the product's flags per target). A loop that falls back to scalar code gives the same bits, so the bit-identity tests
-cannot see it; this one fails instead, naming the loop and the path. aarch64 needs the cross
+and on aarch64 (NEON), in every compiled version of it, by GCC's vectoriser dump
+(benchmarks/build/vector_loops.py: cpp/cfd/flow.cpp, poisson.cpp, scalar_transport.cpp and
+cpp/dem/stepping.cpp, multirate.cpp, forces.cpp compiled with the product's flags per target).
+A loop that falls back to scalar code gives the same bits, so the bit-identity tests cannot see
+it; this one fails instead, naming the loop and the path. aarch64 needs the cross
 compiler (aarch64-linux-gnu-g++, which .ci/run installs) and is skipped without it; the x86
 targets need an x86-64 g++. The x86 baseline path (SSE2) keeps plain selects by design and is
 not asserted (the record shows it: benchmarks/build/results/vector_loops.md)."""
@@ -39,6 +40,10 @@ def test_every_marked_loop_is_vectorised(target, widths):
     scalar = [f"{Path(r['source']).name}:{r['line']} ({r['function']}: {r['loop']})"
               for r in rows if r["bytes"][target] == 0]
     assert not scalar, f"scalar on {target}: " + "; ".join(scalar)
+    # and every compiled version of it (a template, a generic lambda, a clone GCC made)
+    partly = [f"{Path(r['source']).name}:{r['line']} ({r['function']}): {r['scalar_version'][target]}"
+              for r in rows if r["scalar_version"][target]]
+    assert not partly, f"a version scalar on {target}: " + "; ".join(partly)
     # the vector width is the path's: 32 bytes on avx2, 64 on avx512 (GCC may prefer 32 for a few
     # loops there), 16 on NEON
     widest = max(r["bytes"][target] for r in rows)
@@ -47,14 +52,16 @@ def test_every_marked_loop_is_vectorised(target, widths):
 
 def test_a_scalar_loop_is_reported(tmp_path, monkeypatch):
     """The check itself: a marked loop with a branch on a value computed only for it (the form that
-    kept the momentum sweep scalar at 256 bits) is reported scalar on avx2."""
+    kept the momentum sweep scalar at 256 bits) is reported scalar on avx2, with and without a
+    reduction (whose lowering adds small vectorised loops over its per-lane values at the loop's
+    own line: they must not count as the loop); the clean loops beside them are vectorised."""
     if not vector_loops.available("avx2"):
         pytest.skip("no x86-64 g++ here")
     src = tmp_path / "cpp" / "probe.cpp"
     src.parent.mkdir()
     src.write_text(
         "#include <cmath>\n"
-        "void probe(double* __restrict y, const double* __restrict x, int n) {\n"
+        "double probe(double* __restrict y, const double* __restrict x, int n) {\n"
         "#pragma omp simd\n"
         "  for (int i = 0; i < n; ++i) {\n"
         "    const double q = std::sqrt(x[i]) / x[i];\n"
@@ -62,9 +69,19 @@ def test_a_scalar_loop_is_reported(tmp_path, monkeypatch):
         "  }\n"
         "#pragma omp simd\n"
         "  for (int i = 0; i < n; ++i) y[i] += 2.0 * x[i];\n"
+        "  double s = 0.0, m = 0.0;\n"
+        "#pragma omp simd reduction(+ : s) reduction(max : m)\n"
+        "  for (int i = 0; i < n; ++i) {\n"
+        "    const double q = std::sqrt(x[i]) / x[i];\n"
+        "    if (x[i] > 0.0) { y[i] = q; s += q; } else { y[i] = 0.0; }\n"
+        "    m = std::fmax(m, y[i]);\n"
+        "  }\n"
+        "#pragma omp simd reduction(+ : s)\n"
+        "  for (int i = 0; i < n; ++i) s += x[i] * y[i];\n"
+        "  return s + m;\n"
         "}\n")
     monkeypatch.setattr(vector_loops, "ROOT", tmp_path)
     monkeypatch.setattr(vector_loops, "SOURCES", {"cpp/probe.cpp": []})
     monkeypatch.setattr(vector_loops, "FLAGS", [f for f in vector_loops.FLAGS if f != "-fno-trapping-math"])
     rows = vector_loops.loop_widths(["avx2"], jobs=1)
-    assert [r["bytes"]["avx2"] for r in rows] == [0, 32]
+    assert [r["bytes"]["avx2"] for r in rows] == [0, 32, 0, 32]

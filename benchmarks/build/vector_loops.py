@@ -13,9 +13,12 @@ needs the machine. This script compiles `cpp/cfd/flow.cpp`, `poisson.cpp`,
 `scalar_transport.cpp` and `cpp/dem/stepping.cpp`, `multirate.cpp`, `forces.cpp` with the
 product's flags (the DEM module's with -fno-math-errno, CMakeLists.txt) for each path (x86-64 baseline, avx2 =
 x86-64-v3, avx512 = x86-64-v4, and aarch64 NEON = armv8-a with the cross compiler where it is
-installed), reads GCC's `-fopt-info-vec-all` report, and lists per loop the
-vector width it got, or "scalar", and whether another compiled version of it (a template, a
-generic lambda) stayed scalar. No timing: the table is the same on any host and under any load.
+installed), reads GCC's vectoriser dump (`-fdump-tree-vect-details`, from a pipe), and lists
+per loop the vector width it got, or "scalar", and whether another compiled version of it (a
+template, a generic lambda, a clone GCC made) stayed scalar. The dump, not the shorter
+`-fopt-info-vec` report: that one also names the small loops that the lowering of an `omp simd`
+reduction adds at the loop's line, and their "vectorized" hides a scalar loop beside them. No
+timing: the table is the same on any host and under any load.
 
     .venv/bin/python benchmarks/build/vector_loops.py [--record benchmarks/build/results/vector_loops.md]
 
@@ -33,7 +36,6 @@ import re
 import shutil
 import subprocess
 import sys
-import tempfile
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
@@ -53,10 +55,20 @@ TARGETS = {"baseline": ("g++", "-march=x86-64"), "avx2": ("g++", "-march=x86-64-
 # statement of its body, or the pragma with the loop inlined from a lambda): the lines from the
 # pragma on, up to the next pragma and at most this many.
 SPAN = 8
-REPORT = re.compile(r"(?P<file>[\w./-]+\.cpp):(?P<line>\d+):(?P<col>\d+): optimized: loop vectorized using (?P<bytes>\d+) byte vectors")
-# A loop compiled more than once (a template, a generic lambda, an unswitched condition) has one
-# report per version at the same line and column; a version left scalar says why there.
-MISSED = re.compile(r"(?P<file>[\w./-]+\.cpp):(?P<line>\d+):(?P<col>\d+): missed: not vectorized: (?P<why>.*)")
+# GCC's vectoriser dump (-fdump-tree-vect-details), read line by line: one block per loop analysed,
+# with its data references and its outcome at a line and column of the source.
+LOOP = re.compile(r"^Analyzing loop at (?P<file>\S+):(?P<line>\d+)$")
+DATAREF = re.compile(r"^Creating dr for (?P<ref>.+)$")
+STEP = re.compile(r"^\tstep: ?(?P<step>.*)$")
+VECTORISED = re.compile(r"^(?P<file>[\w./-]+\.[ch]pp):(?P<line>\d+):(?P<col>\d+): optimized: loop vectorized using (?P<bytes>\d+) byte vectors")
+SCALAR = re.compile(r"^(?P<file>[\w./-]+\.[ch]pp):(?P<line>\d+):(?P<col>\d+): missed: couldn't vectorize loop$")
+WHY = re.compile(r"^[\w./-]+\.[ch]pp:\d+:\d+: missed:\s+not vectorized: (?P<why>.*)$")
+# The lowering of an `omp simd` loop with a reduction adds small loops over its per-lane arrays
+# (the arrays GCC names D.<number>: set to the reduction's identity, then combined), and reports
+# them at the loop's own line. They touch nothing else (at most the reduction's result, at a fixed
+# address), so a loop counts as one of them when every data reference is such an array or has
+# step 0; the hot loop itself reads the solver's arrays.
+LANE_ARRAY = re.compile(r"^D\.\d+\[")
 
 
 def available(target: str) -> bool:
@@ -94,40 +106,72 @@ def function_of(source: str, line: int) -> str:
     return ""
 
 
-def vector_report(target: str, source: str, work: Path) -> tuple[dict[int, int], dict[int, str]]:
-    """For one source and target: line -> widest vector (bytes) of the loops GCC vectorised, and
-    line -> why another version of such a loop (the same line and column) stayed scalar."""
+def analysed_loops(lines) -> list[dict]:
+    """The loops of one vectoriser dump: file, line and column of the outcome, the widest vector
+    (bytes; 0 if scalar), why not (the first reason given) and whether it is a per-lane loop of a
+    reduction (LANE_ARRAY)."""
+    loops: list[dict] = []
+    cur = None
+    for raw in lines:
+        line = raw.rstrip("\n")
+        if line.startswith(";; Function") or LOOP.match(line):
+            cur = {"refs": [], "bytes": 0, "why": "", "at": None} if LOOP.match(line) else None
+            if cur is not None:
+                loops.append(cur)
+            continue
+        if cur is None:
+            continue
+        if m := DATAREF.match(line):
+            cur["refs"].append([m["ref"], None])
+        elif (m := STEP.match(line)) and cur["refs"] and cur["refs"][-1][1] is None:
+            cur["refs"][-1][1] = m["step"].strip()
+        elif m := VECTORISED.match(line):
+            cur["bytes"] = max(cur["bytes"], int(m["bytes"]))
+            cur["at"] = cur["at"] or (m["file"], int(m["line"]), int(m["col"]))
+        elif m := SCALAR.match(line):
+            cur["at"] = cur["at"] or (m["file"], int(m["line"]), int(m["col"]))
+        elif (m := WHY.match(line)) and not cur["why"]:
+            cur["why"] = m["why"].strip()
+    for lp in loops:
+        lp["lanes"] = bool(lp["refs"]) and all(LANE_ARRAY.match(r) or step == "0" for r, step in lp["refs"])
+        del lp["refs"]
+    return [lp for lp in loops if lp["at"] is not None]
+
+
+def vector_report(target: str, source: str) -> list[dict]:
+    """For one source and target: the loops GCC analysed in it (analysed_loops), less the
+    per-lane loops of reductions, each with its line and column in the source."""
     compiler, march = TARGETS[target]
-    out = work / f"{target}-{Path(source).stem}.txt"
-    # (one report file: GCC writes only one of several -fopt-info files)
-    subprocess.run([compiler, *FLAGS, *SOURCES.get(source, []), march, f"-I{ROOT / 'cpp'}", "-c", str(ROOT / source),
-                    "-o", "/dev/null", f"-fopt-info-vec-all={out}"], check=True, capture_output=True)
-    text = out.read_text()
-    mine = lambda m: Path(m["file"]).name == Path(source).name  # noqa: E731
-    found: dict[int, int] = {}
-    at = set()
-    for m in filter(mine, REPORT.finditer(text)):
-        found[int(m["line"])] = max(found.get(int(m["line"]), 0), int(m["bytes"]))
-        at.add((m["line"], m["col"]))
-    scalar = {int(m["line"]): m["why"] for m in filter(mine, MISSED.finditer(text)) if (m["line"], m["col"]) in at}
-    return found, scalar
+    # the dump is ~100 MB for flow.cpp: read from the pipe, never written to disk
+    cmd = [compiler, *FLAGS, *SOURCES.get(source, []), march, f"-I{ROOT / 'cpp'}", "-c", str(ROOT / source),
+           "-o", "/dev/null", "-fdump-tree-vect-details=/dev/stdout"]
+    with subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True) as proc:
+        loops = analysed_loops(proc.stdout)
+    if proc.returncode:
+        raise subprocess.CalledProcessError(proc.returncode, cmd)
+    return [{"line": lp["at"][1], "col": lp["at"][2], "bytes": lp["bytes"], "why": lp["why"]}
+            for lp in loops if not lp["lanes"] and Path(lp["at"][0]).name == Path(source).name]
 
 
 def loop_widths(targets: list[str], jobs: int = 2) -> list[dict]:
-    """Per marked loop: source, line, function, statement and the vector bytes per target (0: scalar)."""
-    with tempfile.TemporaryDirectory() as tmp, ThreadPoolExecutor(jobs) as pool:
-        work = Path(tmp)
-        futures = {(t, s): pool.submit(vector_report, t, s, work) for t in targets for s in SOURCES}
+    """Per marked loop: source, line, function, statement, the vector bytes per target (the widest
+    of its compiled versions; 0: all scalar) and, per target, why a version of it stayed scalar
+    ("" if none did)."""
+    with ThreadPoolExecutor(jobs) as pool:
+        futures = {(t, s): pool.submit(vector_report, t, s) for t in targets for s in SOURCES}
         reports = {key: f.result() for key, f in futures.items()}
     rows = []
     for s in SOURCES:
         loops = marked_loops(s)
         for k, (line, stmt) in enumerate(loops):
             end = min(loops[k + 1][0] if k + 1 < len(loops) else line + SPAN, line + SPAN)
-            widths = {t: max([b for ln, b in reports[(t, s)][0].items() if line <= ln < end], default=0)
-                      for t in targets}
-            scalar = {t: next((why for ln, why in reports[(t, s)][1].items() if line <= ln < end), "")
-                      for t in targets}
+            mine = {t: [lp for lp in reports[(t, s)] if line <= lp["line"] < end] for t in targets}
+            widths = {t: max([lp["bytes"] for lp in mine[t]], default=0) for t in targets}
+            # a version left scalar: reported at the line and column of a vectorised one (a loop
+            # at another line of the span is another loop, e.g. the row ends' short loops)
+            vec_at = {t: {(lp["line"], lp["col"]) for lp in mine[t] if lp["bytes"]} for t in targets}
+            scalar = {t: next((lp["why"] or "couldn't vectorize loop" for lp in mine[t]
+                               if not lp["bytes"] and (lp["line"], lp["col"]) in vec_at[t]), "") for t in targets}
             rows.append({"source": s, "line": line, "function": function_of(s, line), "loop": stmt,
                          "bytes": widths, "scalar_version": scalar})
     return rows
@@ -158,10 +202,11 @@ def render(rows: list[dict], targets: list[str], command: str) -> str:
          f"Command: `{command}`", "", host(), "",
          "Compilers: " + "; ".join(f"{t}: {vers[t]} `{TARGETS[t][1]}`" for t in targets) + ". "
          f"Flags: `{' '.join(FLAGS)}` (the product's; the DEM's sources also `-fno-math-errno`). The loops: every "
-         "`#pragma omp simd` loop of the sources, and the DEM's batched contact pass (`forces.cpp`, unmarked). A compiler report, not a timing: the same on any host and "
+         "`#pragma omp simd` loop of the sources, and the DEM's batched contact pass (`forces.cpp`, unmarked). A compiler report "
+         "(GCC's vectoriser dump, less the per-lane loops that a reduction's lowering adds), not a timing: the same on any host and "
          "under any load. Each cell: the widest vector GCC used for the loop (bytes; 16 = SSE2 or NEON, 32 = AVX2, "
          "64 = AVX-512), or **scalar**; \"+ scalar\" where another compiled version of the loop (a template, a "
-         "generic lambda) stayed scalar.", "",
+         "generic lambda, a clone GCC made) stayed scalar.", "",
          "| source | line | function | loop | " + " | ".join(targets) + " |",
          "|---|---|---|---|" + "---|" * len(targets)]
     for r in rows:

@@ -1262,8 +1262,10 @@ POWDERSTREAM_FLAG_SELECT_SIMD void Flow::correct(const std::vector<double>& ph_i
           long bad = 0;  // |u| <= DBL_MAX is false for NaN and inf
           double vm = 0.0, dm = 0.0;
           // the loop once per kind of 1/distance: along x per face (X), else one per row; as one
-          // loop with `c == 0 ? dr[i] : idr` GCC keeps the conditional load on NEON, scalar
-          auto guarded = [&](auto along_x) {
+          // loop with `c == 0 ? dr[i] : idr` GCC keeps the conditional load on NEON, scalar.
+          // Inlined: as a function of its own (GCC's choice for avx512) the loop reads the row's
+          // pointers through the closure at every face, and stays scalar.
+          auto guarded = [&](auto along_x) __attribute__((always_inline)) {
             constexpr bool X = decltype(along_x)::value;
 #pragma omp simd reduction(max : vm, dm) reduction(+ : bad)
             for (int i = 0; i < mx; ++i) {
