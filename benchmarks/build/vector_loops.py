@@ -121,9 +121,11 @@ def analysed_loops(lines) -> list[dict]:
             continue
         if cur is None:
             continue
-        if m := DATAREF.match(line):
+        # (references only up to the loop's outcome: what follows it in the block is the
+        # basic-block vectoriser's analysis of the function)
+        if (m := DATAREF.match(line)) and cur["at"] is None:
             cur["refs"].append([m["ref"], None])
-        elif (m := STEP.match(line)) and cur["refs"] and cur["refs"][-1][1] is None:
+        elif (m := STEP.match(line)) and cur["at"] is None and cur["refs"] and cur["refs"][-1][1] is None:
             cur["refs"][-1][1] = m["step"].strip()
         elif m := VECTORISED.match(line):
             cur["bytes"] = max(cur["bytes"], int(m["bytes"]))
