@@ -1,14 +1,16 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
 """Every loop of the gas solver and of the DEM's time integration that the sources mark
-`#pragma omp simd`, and the DEM's batched contact pass, is vectorised on the avx2 and avx512 paths
-and on aarch64 (NEON), in every compiled version of it, by GCC's vectoriser dump
-(benchmarks/build/vector_loops.py: cpp/cfd/flow.cpp, poisson.cpp, scalar_transport.cpp and
-cpp/dem/stepping.cpp, multirate.cpp, forces.cpp compiled with the product's flags per target).
-A loop that falls back to scalar code gives the same bits, so the bit-identity tests cannot see
-it; this one fails instead, naming the loop and the path. aarch64 needs the cross
-compiler (aarch64-linux-gnu-g++, which .ci/run installs) and is skipped without it; the x86
-targets need an x86-64 g++. The x86 baseline path (SSE2) keeps plain selects by design and is
-not asserted (the record shows it: benchmarks/build/results/vector_loops.md)."""
+`#pragma omp simd`, the DEM's batched contact pass and the coupling's drag, exchange and deposit
+passes is vectorised on the avx2 and avx512 paths and on aarch64 (NEON), in every compiled
+version of it, by GCC's vectoriser dump (benchmarks/build/vector_loops.py: cpp/cfd/flow.cpp,
+poisson.cpp, scalar_transport.cpp, cpp/dem/stepping.cpp, multirate.cpp, forces.cpp and
+cpp/coupling/exchange.hpp compiled with the product's flags per target), but the loops the
+script lists as known to stay scalar on a path (KNOWN_SCALAR, with the reason). A loop that falls
+back to scalar code gives the same bits, so the bit-identity tests cannot see it; this one fails
+instead, naming the loop and the path. aarch64 needs the cross compiler (aarch64-linux-gnu-g++,
+which .ci/run installs) and is skipped without it; the x86 targets need an x86-64 g++. The x86
+baseline path (SSE2) keeps plain selects by design and is not asserted (the record shows it:
+benchmarks/build/results/vector_loops.md)."""
 
 from __future__ import annotations
 
@@ -36,9 +38,9 @@ def test_every_marked_loop_is_vectorised(target, widths):
     targets, rows = widths
     if target not in targets:
         pytest.skip(f"no compiler for {target} here ({vector_loops.TARGETS[target][0]})")
-    assert len(rows) >= 30  # the loops were found (28 in the gas solver, 5 in the DEM)
+    assert len(rows) >= 40  # the loops were found (28 in the gas solver, 5 in the DEM, 7 in the coupling)
     scalar = [f"{Path(r['source']).name}:{r['line']} ({r['function']}: {r['loop']})"
-              for r in rows if r["bytes"][target] == 0]
+              for r in rows if r["bytes"][target] == 0 and target not in r["known_scalar"]]
     assert not scalar, f"scalar on {target}: " + "; ".join(scalar)
     # and every compiled version of it (a template, a generic lambda, a clone GCC made)
     partly = [f"{Path(r['source']).name}:{r['line']} ({r['function']}): {r['scalar_version'][target]}"

@@ -4,14 +4,17 @@
 Every loop of the gas solver's row kernels and of the DEM's time integration that the sources
 mark `#pragma omp simd` (the momentum sweep, the face forces, the right-hand side, the
 correction, the pressure smoother, restriction, prolongation and CG passes, the species
-transport; the DEM's drift and kick passes), and the DEM's batched contact pass (vectorised by the
-compiler without the mark, see cpp/dem/forces.cpp), is meant to run on vectors. Whether it does is
-the compiler's decision, and it differs between targets: a select left as a branch vectorises
-only with AVX-512's masks, a conditional load or a whole-struct copy in the loop keeps it scalar
-on NEON. The bit-identity tests cannot see that (a scalar loop gives the same bits), and a timing
-needs the machine. This script compiles `cpp/cfd/flow.cpp`, `poisson.cpp`,
-`scalar_transport.cpp` and `cpp/dem/stepping.cpp`, `multirate.cpp`, `forces.cpp` with the
-product's flags (the DEM module's with -fno-math-errno, CMakeLists.txt) for each path (x86-64 baseline, avx2 =
+transport; the DEM's drift and kick passes), and the loops that the compiler vectorises without
+the mark (UNMARKED: the DEM's batched contact pass, see cpp/dem/forces.cpp, and the coupling's
+drag, exchange and deposit passes per particle, cpp/coupling/exchange.hpp), is meant to run on
+vectors. Whether it does is the compiler's decision, and it differs between targets: a select
+left as a branch vectorises only with AVX-512's masks, a conditional load or a whole-struct copy
+in the loop keeps it scalar on NEON. The bit-identity tests cannot see that (a scalar loop gives
+the same bits), and a timing needs the machine. This script compiles `cpp/cfd/flow.cpp`,
+`poisson.cpp`, `scalar_transport.cpp`, `cpp/dem/stepping.cpp`, `multirate.cpp`, `forces.cpp` and
+`cpp/coupling/exchange.hpp` (through a unit that emits the coupling module's entry points) with
+the product's flags (the DEM's and the coupling's modules add -fno-math-errno, the coupling's
+avx512 module -mprefer-vector-width=512: CMakeLists.txt) for each path (x86-64 baseline, avx2 =
 x86-64-v3, avx512 = x86-64-v4, and aarch64 NEON = armv8-a with the cross compiler where it is
 installed), reads GCC's vectoriser dump (`-fdump-tree-vect-details`, from a pipe), and lists
 per loop the vector width it got, or "scalar", and whether another compiled version of it (a
@@ -23,7 +26,7 @@ timing: the table is the same on any host and under any load.
     .venv/bin/python benchmarks/build/vector_loops.py [--record benchmarks/build/results/vector_loops.md]
 
 tests/test_vectorised_loops.py asserts that every one of these loops is vectorised on avx2,
-avx512 and aarch64. On the x86 baseline (SSE2 without AVX) the selects stay plain `?:` by design
+avx512 and aarch64, in every compiled version, but those of KNOWN_SCALAR. On the x86 baseline (SSE2 without AVX) the selects stay plain `?:` by design
 (cpp/common/blend.hpp), and some of those loops are scalar there; the table shows which.
 """
 
@@ -43,10 +46,36 @@ ROOT = Path(__file__).resolve().parents[2]
 # each source with the flags its module adds (CMakeLists.txt)
 SOURCES = {"cpp/cfd/flow.cpp": [], "cpp/cfd/poisson.cpp": [], "cpp/cfd/scalar_transport.cpp": [],
            "cpp/dem/stepping.cpp": ["-fno-math-errno"], "cpp/dem/multirate.cpp": ["-fno-math-errno"],
-           "cpp/dem/forces.cpp": ["-fno-math-errno"]}
+           "cpp/dem/forces.cpp": ["-fno-math-errno"], "cpp/coupling/exchange.hpp": ["-fno-math-errno"]}
+# the flags a module adds on one path only (CMakeLists.txt: _coupling_avx512)
+PATH_FLAGS = {("cpp/coupling/exchange.hpp", "avx512"): ["-mprefer-vector-width=512"]}
+# A header is compiled through a unit that emits what the module calls: the coupling module's
+# two entry points (cpp/bindings/coupling_module.cpp, without its Python binding), and with them
+# every loop they reach, one instantiation per drag law.
+HEADER_UNITS = {"cpp/coupling/exchange.hpp": (
+    '#include "coupling/exchange.hpp"\n'
+    "auto* exchange_entry = &powderstream::coupling::exchange;\n"
+    "auto* deposit_entry = &powderstream::coupling::deposit;\n")}
 # Loops the compiler vectorises without the mark (omp simd would block it there): the source and
-# the text of the loop's first line, which must occur once in it
-UNMARKED = [("cpp/dem/forces.cpp", "for (int m = 0; m < nt; ++m) {")]
+# a line that occurs once in it, the loop's own or the first of its body. An unmarked loop counts
+# by the reports at its own line only: its span would hold the loops nested in it.
+UNMARKED = [("cpp/dem/forces.cpp", "for (int m = 0; m < nt; ++m) {"),
+            # the coupling, per particle: the drag law (drag_rows: slip, Re_p; the law; the force)
+            ("cpp/coupling/exchange.hpp", "const double rx = uf0[b] - vp[3 * b], ry = uf1[b] - vp[3 * b + 1], rz = uf2[b] - vp[3 * b + 2];"),
+            ("cpp/coupling/exchange.hpp", "for (std::size_t b = 0; b < nb; ++b) fac[b] = drag_factor_t<law>(reo[b]);"),
+            ("cpp/coupling/exchange.hpp", "const double rx = rel[0][b], ry = rel[1][b], rz = rel[2][b];"),
+            # the exchange on a uniform grid (the default case): the inside test, the interior
+            # interpolation, the interpolation with every boundary rule
+            ("cpp/coupling/exchange.hpp", "const double sx = axis_coordinate(AX.x0, AX.ih, p[3 * b]),"),
+            ("cpp/coupling/exchange.hpp", "const InteriorPoint X = interior_point(AX.x0, AX.ih, p[3 * b]);"),
+            ("cpp/coupling/exchange.hpp", "const AxisPoint X = uniform_point(AX, p[3 * b]);"),
+            # the deposit: host cells, coefficients and forces per particle (cell_block_t)
+            ("cpp/coupling/exchange.hpp", "int i, j, k;")]
+# Loops known to stay scalar on a path, and why (source, the UNMARKED line, path): the test
+# accepts these, the table shows them
+KNOWN_SCALAR = {("cpp/coupling/exchange.hpp", "const InteriorPoint X = interior_point(AX.x0, AX.ih, p[3 * b]);",
+                 "aarch64"): "its 24 corner loads are gathers, which NEON has no instruction for (GCC 12: "
+                             "\"more than one data ref in stmt\"); the exchange is under 1 % of the main job"}
 # the product's flags (CMakeLists.txt: POWDERSTREAM_CXX_FLAGS less the warnings) and OpenMP
 FLAGS = ["-std=c++20", "-O3", "-ffp-contract=off", "-fno-trapping-math", "-fopenmp"]
 TARGETS = {"baseline": ("g++", "-march=x86-64"), "avx2": ("g++", "-march=x86-64-v3"),
@@ -88,11 +117,20 @@ def marked_loops(source: str) -> list[tuple[int, str]]:
              for k, text in enumerate(lines) if text.strip().startswith("#pragma omp simd")]
     for src, text in UNMARKED:
         if src == source:
-            at = [k + 1 for k, t in enumerate(lines) if t.strip() == text]
+            at = [k for k, t in enumerate(lines) if t.strip() == text]
             if len(at) != 1:
-                raise ValueError(f"{source}: the loop `{text}` occurs {len(at)} times")
-            loops.append((at[0], text))
+                raise ValueError(f"{source}: the line `{text}` occurs {len(at)} times")
+            k = at[0] if text.startswith("for (") else at[0] - 1
+            if not lines[k].strip().startswith("for ("):
+                raise ValueError(f"{source}: `{text}` is neither a loop nor the first line of one")
+            loops.append((k + 1, lines[k].strip()))
     return sorted(loops)
+
+
+def unmarked_lines(source: str) -> set[int]:
+    """The lines of the UNMARKED loops of a source (marked_loops gives a marked loop's pragma line)."""
+    lines = (ROOT / source).read_text().splitlines()
+    return {line for line, _ in marked_loops(source) if not lines[line - 1].strip().startswith("#pragma omp simd")}
 
 
 def function_of(source: str, line: int) -> str:
@@ -144,10 +182,16 @@ def vector_report(target: str, source: str) -> list[dict]:
     """For one source and target: the loops GCC analysed in it (analysed_loops), less the
     per-lane loops of reductions, each with its line and column in the source."""
     compiler, march = TARGETS[target]
+    unit = HEADER_UNITS.get(source)
     # the dump is ~100 MB for flow.cpp: read from the pipe, never written to disk
-    cmd = [compiler, *FLAGS, *SOURCES.get(source, []), march, f"-I{ROOT / 'cpp'}", "-c", str(ROOT / source),
+    cmd = [compiler, *FLAGS, *SOURCES.get(source, []), *PATH_FLAGS.get((source, target), []), march,
+           f"-I{ROOT / 'cpp'}", "-c", *(["-x", "c++", "-"] if unit else [str(ROOT / source)]),
            "-o", "/dev/null", "-fdump-tree-vect-details=/dev/stdout"]
-    with subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True) as proc:
+    with subprocess.Popen(cmd, stdin=subprocess.PIPE if unit else subprocess.DEVNULL, stdout=subprocess.PIPE,
+                          stderr=subprocess.DEVNULL, text=True) as proc:
+        if unit:
+            proc.stdin.write(unit)
+            proc.stdin.close()
         loops = analysed_loops(proc.stdout)
     if proc.returncode:
         raise subprocess.CalledProcessError(proc.returncode, cmd)
@@ -165,8 +209,9 @@ def loop_widths(targets: list[str], jobs: int = 2) -> list[dict]:
     rows = []
     for s in SOURCES:
         loops = marked_loops(s)
+        unmarked = unmarked_lines(s)
         for k, (line, stmt) in enumerate(loops):
-            end = min(loops[k + 1][0] if k + 1 < len(loops) else line + SPAN, line + SPAN)
+            end = line + 1 if line in unmarked else min(loops[k + 1][0] if k + 1 < len(loops) else line + SPAN, line + SPAN)
             mine = {t: [lp for lp in reports[(t, s)] if line <= lp["line"] < end] for t in targets}
             widths = {t: max([lp["bytes"] for lp in mine[t]], default=0) for t in targets}
             # a version left scalar: reported at the line and column of a vectorised one (a loop
@@ -174,8 +219,10 @@ def loop_widths(targets: list[str], jobs: int = 2) -> list[dict]:
             vec_at = {t: {(lp["line"], lp["col"]) for lp in mine[t] if lp["bytes"]} for t in targets}
             scalar = {t: next((lp["why"] or "couldn't vectorize loop" for lp in mine[t]
                                if not lp["bytes"] and (lp["line"], lp["col"]) in vec_at[t]), "") for t in targets}
+            body = (ROOT / s).read_text().splitlines()[line].strip() if line in unmarked else ""
+            known = {t: why for (src, text, t), why in KNOWN_SCALAR.items() if src == s and text in (stmt, body)}
             rows.append({"source": s, "line": line, "function": function_of(s, line), "loop": stmt,
-                         "bytes": widths, "scalar_version": scalar})
+                         "bytes": widths, "scalar_version": scalar, "known_scalar": known})
     return rows
 
 
@@ -203,8 +250,9 @@ def render(rows: list[dict], targets: list[str], command: str) -> str:
     L = ["# The solvers' hot loops: vectorised on which path?", "",
          f"Command: `{command}`", "", host(), "",
          "Compilers: " + "; ".join(f"{t}: {vers[t]} `{TARGETS[t][1]}`" for t in targets) + ". "
-         f"Flags: `{' '.join(FLAGS)}` (the product's; the DEM's sources also `-fno-math-errno`). The loops: every "
-         "`#pragma omp simd` loop of the sources, and the DEM's batched contact pass (`forces.cpp`, unmarked). A compiler report "
+         f"Flags: `{' '.join(FLAGS)}` (the product's; the DEM's and the coupling's sources also `-fno-math-errno`, the coupling's avx512 `-mprefer-vector-width=512`). The loops: every "
+         "`#pragma omp simd` loop of the sources, and the unmarked loops of UNMARKED (the DEM's batched contact pass, the coupling's "
+         "drag, exchange and deposit passes; `exchange.hpp` through the coupling module's two entry points, with its flags). A compiler report "
          "(GCC's vectoriser dump, less the per-lane loops that a reduction's lowering adds), not a timing: the same on any host and "
          "under any load. Each cell: the widest vector GCC used for the loop (bytes; 16 = SSE2 or NEON, 32 = AVX2, "
          "64 = AVX-512), or **scalar**; \"+ scalar\" where another compiled version of the loop (a template, a "
@@ -213,14 +261,17 @@ def render(rows: list[dict], targets: list[str], command: str) -> str:
          "|---|---|---|---|" + "---|" * len(targets)]
     for r in rows:
         cells = [(str(r["bytes"][t]) + (" + scalar" if r["scalar_version"][t] else "")) if r["bytes"][t]
-                 else "**scalar**" for t in targets]
+                 else "**scalar**" + (" (known)" if t in r["known_scalar"] else "") for t in targets]
         loop = r["loop"].replace("|", "\\|")
         if len(loop) > 60:
             loop = loop[:57] + "..."
         L.append(f"| `{Path(r['source']).name}` | {r['line']} | `{r['function']}` | `{loop}` | " + " | ".join(cells) + " |")
     counts = {t: sum(1 for r in rows if r["bytes"][t] and not r["scalar_version"][t]) for t in targets}
     L += ["", "Vectorised in every compiled version: " + ", ".join(f"{t} {counts[t]} of {len(rows)}" for t in targets)
-          + ".", ""]
+          + "."]
+    L += [f"Known scalar on {t}: `{Path(r['source']).name}` {r['line']} (`{r['function']}`): {r['known_scalar'][t]}."
+          for r in rows for t in targets if t in r["known_scalar"] and not r["bytes"][t]]
+    L += [""]
     return "\n".join(L) + "\n"
 
 
