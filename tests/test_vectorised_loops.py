@@ -1,7 +1,8 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
 """Every loop of the gas solver and of the DEM's time integration that the sources mark
-`#pragma omp simd`, the DEM's batched contact pass and the coupling's drag, exchange and deposit
-passes is vectorised on the avx2 and avx512 paths and on aarch64 (NEON), in every compiled
+`#pragma omp simd` (with the fixed-order sums of cpp/cfd/lanes.hpp, in every source that inlines
+them), the DEM's batched contact pass and the coupling's drag, exchange and deposit passes is
+vectorised on the avx2 and avx512 paths and on aarch64 (NEON), in every compiled
 version of it, by GCC's vectoriser dump (benchmarks/build/vector_loops.py: cpp/cfd/flow.cpp,
 poisson.cpp, scalar_transport.cpp, cpp/dem/stepping.cpp, multirate.cpp, forces.cpp and
 cpp/coupling/exchange.hpp compiled with the product's flags per target), but the loops the
@@ -38,7 +39,9 @@ def test_every_marked_loop_is_vectorised(target, widths):
     targets, rows = widths
     if target not in targets:
         pytest.skip(f"no compiler for {target} here ({vector_loops.TARGETS[target][0]})")
-    assert len(rows) >= 40  # the loops were found (28 in the gas solver, 5 in the DEM, 7 in the coupling)
+    # the loops were found: 28 in the gas solver's sources and 1 in its lanes.hpp, 5 in the DEM, 7 in
+    # the coupling
+    assert len(rows) >= 41
     scalar = [f"{Path(r['source']).name}:{r['line']} ({r['function']}: {r['loop']})"
               for r in rows if r["bytes"][target] == 0 and target not in r["known_scalar"]]
     assert not scalar, f"scalar on {target}: " + "; ".join(scalar)
@@ -84,6 +87,7 @@ def test_a_scalar_loop_is_reported(tmp_path, monkeypatch):
         "}\n")
     monkeypatch.setattr(vector_loops, "ROOT", tmp_path)
     monkeypatch.setattr(vector_loops, "SOURCES", {"cpp/probe.cpp": []})
+    monkeypatch.setattr(vector_loops, "INLINED_INTO", {})
     monkeypatch.setattr(vector_loops, "FLAGS", [f for f in vector_loops.FLAGS if f != "-fno-trapping-math"])
     rows = vector_loops.loop_widths(["avx2"], jobs=1)
     assert [r["bytes"]["avx2"] for r in rows] == [0, 32, 0, 32]

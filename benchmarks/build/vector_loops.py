@@ -4,7 +4,8 @@
 Every loop of the gas solver's row kernels and of the DEM's time integration that the sources
 mark `#pragma omp simd` (the momentum sweep, the face forces, the right-hand side, the
 correction, the pressure smoother, restriction, prolongation and CG passes, the species
-transport; the DEM's drift and kick passes), and the loops that the compiler vectorises without
+transport, and the fixed-order sums of cpp/cfd/lanes.hpp for the CG dot products and norms, in
+every source that inlines them; the DEM's drift and kick passes), and the loops that the compiler vectorises without
 the mark (UNMARKED: the DEM's batched contact pass, see cpp/dem/forces.cpp, and the coupling's
 drag, exchange and deposit passes per particle, cpp/coupling/exchange.hpp), is meant to run on
 vectors. Whether it does is the compiler's decision, and it differs between targets: a select
@@ -56,6 +57,10 @@ HEADER_UNITS = {"cpp/coupling/exchange.hpp": (
     '#include "coupling/exchange.hpp"\n'
     "auto* exchange_entry = &powderstream::coupling::exchange;\n"
     "auto* deposit_entry = &powderstream::coupling::deposit;\n")}
+# Headers whose marked loops are compiled only where the sources inline them (the gas solver's
+# fixed-order sums, lane_loop: the CG dot products and norms, the right-hand side's floor): their
+# rows gather the reports of every instance from those sources' compilations.
+INLINED_INTO = {"cpp/cfd/lanes.hpp": ["cpp/cfd/flow.cpp", "cpp/cfd/poisson.cpp"]}
 # Loops the compiler vectorises without the mark (omp simd would block it there): the source and
 # a line that occurs once in it, the loop's own or the first of its body. An unmarked loop counts
 # by the reports at its own line only: its span would hold the loops nested in it.
@@ -133,13 +138,25 @@ def unmarked_lines(source: str) -> set[int]:
     return {line for line, _ in marked_loops(source) if not lines[line - 1].strip().startswith("#pragma omp simd")}
 
 
+def next_loop(lines: list[str], at: int) -> int:
+    """The line of the first loop statement after the loop statement at line `at` (1-based) that
+    is not nested in it (at most as indented): where that loop's span ends."""
+    indent = len(lines[at - 1]) - len(lines[at - 1].lstrip())
+    for k in range(at, len(lines)):
+        t = lines[k]
+        if t.strip().startswith("for (") and len(t) - len(t.lstrip()) <= indent:
+            return k + 1
+    return len(lines) + 1
+
+
 def function_of(source: str, line: int) -> str:
     """The function a line lies in: the last definition line above it that starts in column 0."""
     lines = (ROOT / source).read_text().splitlines()
     for k in range(line - 1, -1, -1):
         t = lines[k]
         if t and not t[0].isspace() and "(" in t and not t.startswith(("//", "#", "}")):
-            m = re.search(r"([\w:~]+)\s*\(", t.replace("POWDERSTREAM_FLAG_SELECT_SIMD", ""))
+            t = re.sub(r"__attribute__\(\(\w+\)\)", "", t.replace("POWDERSTREAM_FLAG_SELECT_SIMD", ""))
+            m = re.search(r"([\w:~]+)\s*\(", t)
             return m.group(1) if m else t.strip()
     return ""
 
@@ -195,8 +212,8 @@ def vector_report(target: str, source: str) -> list[dict]:
         loops = analysed_loops(proc.stdout)
     if proc.returncode:
         raise subprocess.CalledProcessError(proc.returncode, cmd)
-    return [{"line": lp["at"][1], "col": lp["at"][2], "bytes": lp["bytes"], "why": lp["why"]}
-            for lp in loops if not lp["lanes"] and Path(lp["at"][0]).name == Path(source).name]
+    return [{"file": Path(lp["at"][0]).name, "line": lp["at"][1], "col": lp["at"][2], "bytes": lp["bytes"],
+             "why": lp["why"]} for lp in loops if not lp["lanes"]]
 
 
 def loop_widths(targets: list[str], jobs: int = 2) -> list[dict]:
@@ -207,12 +224,18 @@ def loop_widths(targets: list[str], jobs: int = 2) -> list[dict]:
         futures = {(t, s): pool.submit(vector_report, t, s) for t in targets for s in SOURCES}
         reports = {key: f.result() for key, f in futures.items()}
     rows = []
-    for s in SOURCES:
+    for s in [*SOURCES, *INLINED_INTO]:
         loops = marked_loops(s)
         unmarked = unmarked_lines(s)
+        # the reports at this file's lines, from its own compilation or those of the sources that
+        # inline it (a header's loop: one report per instance)
+        found = {t: [lp for u in INLINED_INTO.get(s, [s]) for lp in reports[(t, u)] if lp["file"] == Path(s).name]
+                 for t in targets}
+        text = (ROOT / s).read_text().splitlines()
         for k, (line, stmt) in enumerate(loops):
-            end = line + 1 if line in unmarked else min(loops[k + 1][0] if k + 1 < len(loops) else line + SPAN, line + SPAN)
-            mine = {t: [lp for lp in reports[(t, s)] if line <= lp["line"] < end] for t in targets}
+            end = line + 1 if line in unmarked else min(loops[k + 1][0] if k + 1 < len(loops) else line + SPAN, line + SPAN,
+                                                        next_loop(text, line + 1))
+            mine = {t: [lp for lp in found[t] if line <= lp["line"] < end] for t in targets}
             widths = {t: max([lp["bytes"] for lp in mine[t]], default=0) for t in targets}
             # a version left scalar: reported at the line and column of a vectorised one (a loop
             # at another line of the span is another loop, e.g. the row ends' short loops)
