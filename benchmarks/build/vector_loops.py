@@ -132,12 +132,6 @@ def marked_loops(source: str) -> list[tuple[int, str]]:
     return sorted(loops)
 
 
-def unmarked_lines(source: str) -> set[int]:
-    """The lines of the UNMARKED loops of a source (marked_loops gives a marked loop's pragma line)."""
-    lines = (ROOT / source).read_text().splitlines()
-    return {line for line, _ in marked_loops(source) if not lines[line - 1].strip().startswith("#pragma omp simd")}
-
-
 def next_loop(lines: list[str], at: int) -> int:
     """The line of the first loop statement after the loop statement at line `at` (1-based) that
     is not nested in it (at most as indented): where that loop's span ends."""
@@ -226,15 +220,16 @@ def loop_widths(targets: list[str], jobs: int = 2) -> list[dict]:
     rows = []
     for s in [*SOURCES, *INLINED_INTO]:
         loops = marked_loops(s)
-        unmarked = unmarked_lines(s)
+        lines = (ROOT / s).read_text().splitlines()
+        # (marked_loops gives a marked loop's pragma line, an unmarked loop's own)
+        unmarked = {line for line, _ in loops if not lines[line - 1].strip().startswith("#pragma omp simd")}
         # the reports at this file's lines, from its own compilation or those of the sources that
         # inline it (a header's loop: one report per instance)
         found = {t: [lp for u in INLINED_INTO.get(s, [s]) for lp in reports[(t, u)] if lp["file"] == Path(s).name]
                  for t in targets}
-        text = (ROOT / s).read_text().splitlines()
         for k, (line, stmt) in enumerate(loops):
-            end = line + 1 if line in unmarked else min(loops[k + 1][0] if k + 1 < len(loops) else line + SPAN, line + SPAN,
-                                                        next_loop(text, line + 1))
+            following = loops[k + 1][0] if k + 1 < len(loops) else line + SPAN
+            end = line + 1 if line in unmarked else min(following, line + SPAN, next_loop(lines, line + 1))
             mine = {t: [lp for lp in found[t] if line <= lp["line"] < end] for t in targets}
             widths = {t: max([lp["bytes"] for lp in mine[t]], default=0) for t in targets}
             # a version left scalar: reported at the line and column of a vectorised one (a loop
@@ -242,8 +237,8 @@ def loop_widths(targets: list[str], jobs: int = 2) -> list[dict]:
             vec_at = {t: {(lp["line"], lp["col"]) for lp in mine[t] if lp["bytes"]} for t in targets}
             scalar = {t: next((lp["why"] or "couldn't vectorize loop" for lp in mine[t]
                                if not lp["bytes"] and (lp["line"], lp["col"]) in vec_at[t]), "") for t in targets}
-            body = (ROOT / s).read_text().splitlines()[line].strip() if line in unmarked else ""
-            known = {t: why for (src, text, t), why in KNOWN_SCALAR.items() if src == s and text in (stmt, body)}
+            body = lines[line].strip() if line in unmarked else ""  # an unmarked loop's first body line
+            known = {t: why for (src, key, t), why in KNOWN_SCALAR.items() if src == s and key in (stmt, body)}
             rows.append({"source": s, "line": line, "function": function_of(s, line), "loop": stmt,
                          "bytes": widths, "scalar_version": scalar, "known_scalar": known})
     return rows
