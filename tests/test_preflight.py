@@ -39,15 +39,16 @@ def test_cfd_step_and_cells():
 
 
 @pytest.mark.parametrize("mode, threads, measured", [
-    ("four_way", 2, (282.9, 266.5, 280.8, 280.4, 273.3, 280.2, 268.5, 289.9)),
-    ("ballistic", 2, (5.6, 5.0, 5.5, 5.0)),
+    ("four_way", 2, (177.7, 210.7, 233.0)),
+    ("ballistic", 2, (6.8, 6.2)),
 ])
 def test_wall_time_estimate_within_30_percent_of_measured_runs(mode, threads, measured):
     """check's wall-time estimate of the main job (built-in default case, 10 ms, 2 threads) and of
     the same case in ballistic mode against every run measured on the reference machine
-    (benchmarks/coupling/results/before_after.md, both builds, quiet 2-vCPU AMD EPYC): within
-    30 % (the run-to-run spread of the record is +-5 %; the constant is calibrated on the
-    four_way mean, so this checks that the estimated steps and cells follow the run's)."""
+    (benchmarks/coupling/results/before_after.md, sitting 4, and the quiet run of
+    main_job_under_load_avx2.md: quiet 2-vCPU AMD EPYC with AVX2): within 30 % (the runs of the
+    record spread by +-12 % about their mean; the constant is calibrated on the four_way mean,
+    so this checks that the estimated steps and cells follow the run's)."""
     case = Case.default()
     case.coupling.mode = mode
     case.run.threads = threads

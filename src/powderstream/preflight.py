@@ -28,9 +28,10 @@ The cost estimate is an order-of-magnitude guide for planning a run, not a predi
   times longer, one third on the case grid), at most ``cfd.steady_max_steps`` steps per grid;
 * the wall time: WALL_PER_CELL_STEP x the gas cell-steps (coupled run and steady start) x
   2 / threads + WALL_OVERHEAD, calibrated on the main job measured on the project's 2-vCPU AMD
-  EPYC machine with nothing else running (benchmarks/coupling/results/before_after.md: 266.5 to
-  289.9 s for the default case, 10 ms four_way, 2 threads; 5.0 to 5.6 s for it in ballistic
-  mode). Another CPU scales it by its speed; shared cores make it several times longer.
+  EPYC machine with AVX2 and nothing else running (benchmarks/coupling/results/before_after.md,
+  sitting 4: 177.7 to 233.0 s for the default case, 10 ms four_way, 2 threads; 6.2 to 6.8 s for
+  it in ballistic mode). Another CPU scales it by its speed; shared cores make it several times
+  longer.
 """
 
 from __future__ import annotations
@@ -44,12 +45,12 @@ __all__ = ["cost_estimate", "cost_text", "summary_tree", "check", "check_text"]
 #: peak / mean outlet speed of a jet on the gas grid [-] (module docstring)
 PEAK_SPEED_RATIO = 1.5
 #: [s] wall time per gas cell and step with 2 threads on the reference machine (module docstring):
-#: (277.7 s mean of the four main-job runs - WALL_OVERHEAD) / the main job's estimated 1.316e9 cell-steps
-WALL_PER_CELL_STEP = 2.07e-7
-#: [s] what a run costs besides the gas (start-up, DEM, figures): the ballistic main job's 5.0-5.6 s
-WALL_OVERHEAD = 5.0
+#: (207.1 s mean of the three main-job runs - WALL_OVERHEAD) / the main job's estimated 1.316e9 cell-steps
+WALL_PER_CELL_STEP = 1.52e-7
+#: [s] what a run costs besides the gas (start-up, DEM, figures): the ballistic main job's 6.2-6.8 s
+WALL_OVERHEAD = 6.5
 #: the machine the wall-time estimate is calibrated on
-REFERENCE_MACHINE = "the quiet 2-vCPU AMD EPYC of benchmarks/coupling/results/before_after.md"
+REFERENCE_MACHINE = "the quiet 2-vCPU AMD EPYC (AVX2) of benchmarks/coupling/results/before_after.md"
 
 
 def number_mean_mass(case) -> float:
