@@ -47,7 +47,7 @@ def test_wall_time_estimate_within_30_percent_of_measured_runs(mode, threads, me
     the same case in ballistic mode against every run measured on the reference machine
     (benchmarks/coupling/results/before_after.md, sitting 4, and the quiet run of
     main_job_under_load_avx2.md: quiet 2-vCPU AMD EPYC with AVX2): within 30 % (the runs of the
-    record spread by +-12 % about their mean; the constant is calibrated on the four_way mean,
+    record spread from -14 % to +12 % about their mean; the constant is calibrated on the four_way mean,
     so this checks that the estimated steps and cells follow the run's)."""
     case = Case.default()
     case.coupling.mode = mode
