@@ -114,10 +114,9 @@ def available(target: str) -> bool:
     return machine.startswith("aarch64") if target == "aarch64" else machine.startswith("x86_64")
 
 
-def marked_loops(source: str) -> list[tuple[int, str]]:
-    """(line of the pragma, the loop statement) of every `#pragma omp simd` of a source, and (its
-    line, the statement) of each UNMARKED loop of it, in line order."""
-    lines = (ROOT / source).read_text().splitlines()
+def marked_loops(source: str, lines: list[str]) -> list[tuple[int, str]]:
+    """(line of the pragma, the loop statement) of every `#pragma omp simd` of a source (its
+    lines), and (its line, the statement) of each UNMARKED loop of it, in line order."""
     loops = [(k + 1, lines[k + 1].strip() if k + 1 < len(lines) else "")
              for k, text in enumerate(lines) if text.strip().startswith("#pragma omp simd")]
     for src, text in UNMARKED:
@@ -143,9 +142,9 @@ def next_loop(lines: list[str], at: int) -> int:
     return len(lines) + 1
 
 
-def function_of(source: str, line: int) -> str:
-    """The function a line lies in: the last definition line above it that starts in column 0."""
-    lines = (ROOT / source).read_text().splitlines()
+def function_of(lines: list[str], line: int) -> str:
+    """The function a line (1-based) of a source's lines lies in: the last definition line above
+    it that starts in column 0."""
     for k in range(line - 1, -1, -1):
         t = lines[k]
         if t and not t[0].isspace() and "(" in t and not t.startswith(("//", "#", "}")):
@@ -219,8 +218,8 @@ def loop_widths(targets: list[str], jobs: int = 2) -> list[dict]:
         reports = {key: f.result() for key, f in futures.items()}
     rows = []
     for s in [*SOURCES, *INLINED_INTO]:
-        loops = marked_loops(s)
         lines = (ROOT / s).read_text().splitlines()
+        loops = marked_loops(s, lines)
         # (marked_loops gives a marked loop's pragma line, an unmarked loop's own)
         unmarked = {line for line, _ in loops if not lines[line - 1].strip().startswith("#pragma omp simd")}
         # the reports at this file's lines, from its own compilation or those of the sources that
@@ -239,7 +238,7 @@ def loop_widths(targets: list[str], jobs: int = 2) -> list[dict]:
                                if not lp["bytes"] and (lp["line"], lp["col"]) in vec_at[t]), "") for t in targets}
             body = lines[line].strip() if line in unmarked else ""  # an unmarked loop's first body line
             known = {t: why for (src, key, t), why in KNOWN_SCALAR.items() if src == s and key in (stmt, body)}
-            rows.append({"source": s, "line": line, "function": function_of(s, line), "loop": stmt,
+            rows.append({"source": s, "line": line, "function": function_of(lines, line), "loop": stmt,
                          "bytes": widths, "scalar_version": scalar, "known_scalar": known})
     return rows
 
