@@ -64,7 +64,7 @@ INLINED_INTO = {"cpp/cfd/lanes.hpp": ["cpp/cfd/flow.cpp", "cpp/cfd/poisson.cpp"]
 # Loops the compiler vectorises without the mark (omp simd would block it there): the source and
 # a line that occurs once in it, the loop's own or the first of its body. An unmarked loop counts
 # by the reports at its own line only: its span would hold the loops nested in it.
-UNMARKED = [("cpp/dem/forces.cpp", "for (int m = 0; m < nt; ++m) {"),
+UNMARKED = [("cpp/dem/forces.cpp", "const int32_t i = B.ti[m], j = B.tj[m];"),
             # the coupling, per particle: the drag law (drag_rows: slip, Re_p; the law; the force)
             ("cpp/coupling/exchange.hpp", "const double rx = uf0[b] - vp[3 * b], ry = uf1[b] - vp[3 * b + 1], rz = uf2[b] - vp[3 * b + 2];"),
             ("cpp/coupling/exchange.hpp", "for (std::size_t b = 0; b < nb; ++b) fac[b] = drag_factor_t<law>(reo[b]);"),

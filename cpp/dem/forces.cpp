@@ -85,9 +85,9 @@ void System::compute_forces(int64_t step_index, const TeamPass* team) {
     double ai, aj;
     Vec3 dv;
   };
-  auto geometry = [&](int32_t i, int32_t j) __attribute__((always_inline)) {
+  // (d: the centre distance from i to j [m], which the batch's pass (a) has computed)
+  auto geometry_of = [&](const Vec3& d, int32_t i, int32_t j) __attribute__((always_inline)) {
     // (one aggregate, as pair_const: kept in registers in the vectorised pass)
-    const Vec3 d{px[j] - px[i], py[j] - py[i], pz[j] - pz[i]};
     const double rs = rad[i] + rad[j];
     const double d2 = norm2(d);
     const double dist = std::sqrt(d2);
@@ -95,18 +95,23 @@ void System::compute_forces(int64_t step_index, const TeamPass* team) {
     return Geometry{delta, (1.0 / dist) * d, rad[i] - 0.5 * delta, rad[j] - 0.5 * delta,
                     Vec3{vx[i] - vx[j], vy[i] - vy[j], vz[i] - vz[j]}};
   };
+  auto geometry = [&](int32_t i, int32_t j) __attribute__((always_inline)) {
+    return geometry_of(Vec3{px[j] - px[i], py[j] - py[i], pz[j] - pz[i]}, i, j);
+  };
   constexpr int kBatch = 128;
   // (the list entries are 32-byte structures, whose fields GCC does not load as strided
   // vectors: what the vectorised passes read of them is first copied into the batch's arrays)
   struct Batch {
     // per touching entry, in list order: its place in the batch, its particles, their
-    // materials, its spring before the step (zero for a new contact) [N]; then from pass (b)
+    // materials, their centre distance, its spring before the step (zero for a new contact)
+    // [N]; then from pass (b)
     // the overlap over the limit, the updated spring [N], what it adds to body i (ax, ay, az,
     // bx, by, bz) and to body j
     int32_t at[kBatch], ti[kBatch], tj[kBatch];
     int32_t apart[kBatch];  // the places of the entries apart, in list order
     int nt = 0, na = 0;     // the numbers touching and apart
     int32_t tab[kBatch];  // table_'s entry (32-bit: NEON has no 64-bit integer multiply)
+    double dx[kBatch], dy[kBatch], dz[kBatch];  // [m], from i to j
     double fx[kBatch], fy[kBatch], fz[kBatch];
     int32_t bad[kBatch];
     double sx[kBatch], sy[kBatch], sz[kBatch];
@@ -114,8 +119,10 @@ void System::compute_forces(int64_t step_index, const TeamPass* team) {
   };
   // passes (a) and (b) over the entries [k0, k0 + nb)
   auto pair_batch = [&](std::size_t k0, int nb, Batch& B) __attribute__((always_inline)) {
-    // (a) in one scalar pass over the entries, each read once: which touch, and the inputs
-    // of those that do (the compaction would not vectorise without AVX-512's compress)
+    // (a) in one scalar pass over the entries: which touch, compacted into the lists of the
+    // entries touching and apart (the compaction would not vectorise without AVX-512's
+    // compress); then the other inputs of the touching ones only (in a dense bed a third of
+    // the listed entries touch: the others' spring and materials are not read)
     int nt = 0, na = 0;
     for (int q = 0; q < nb; ++q) {
       const PairEntry& e = pe[k0 + q];
@@ -123,25 +130,31 @@ void System::compute_forces(int64_t step_index, const TeamPass* team) {
       const double dx = px[j] - px[i], dy = py[j] - py[i], dz = pz[j] - pz[i];
       const double rs = rad[i] + rad[j];
       const bool touch = dx * dx + dy * dy + dz * dz < rs * rs;
-      const Vec3 f = select(popen[k0 + q] != 0, e.s.f, Vec3{});  // a new contact's spring starts at zero
       B.apart[na] = q;
       B.at[nt] = q;
       B.ti[nt] = i;
       B.tj[nt] = j;
-      B.tab[nt] = int32_t(mat[i] * nm_i + mat[j]);
-      B.fx[nt] = f.x;
-      B.fy[nt] = f.y;
-      B.fz[nt] = f.z;
+      B.dx[nt] = dx;
+      B.dy[nt] = dy;
+      B.dz[nt] = dz;
       nt += touch;
       na += !touch;
     }
     B.nt = nt;
     B.na = na;
+    for (int m = 0; m < nt; ++m) {
+      const std::size_t k = k0 + std::size_t(B.at[m]);
+      const Vec3 f = select(popen[k] != 0, pe[k].s.f, Vec3{});  // a new contact's spring starts at zero
+      B.tab[m] = int32_t(mat[B.ti[m]] * nm_i + mat[B.tj[m]]);
+      B.fx[m] = f.x;
+      B.fy[m] = f.y;
+      B.fz[m] = f.z;
+    }
     // (b) the contacts of the touching entries, vectorised by the compiler at -O3 (not with
     // omp simd: it turns the inlined aggregates into per-lane arrays in memory, which blocks it)
     for (int m = 0; m < nt; ++m) {
       const int32_t i = B.ti[m], j = B.tj[m];
-      const Geometry q = geometry(i, j);
+      const Geometry q = geometry_of(Vec3{B.dx[m], B.dy[m], B.dz[m]}, i, j);
       B.bad[m] = q.delta > max_overlap * std::min(rad[i], rad[j]);
       const Vec3 wi{wx[i], wy[i], wz[i]}, wj{wx[j], wy[j], wz[j]};
       const Vec3 vrel = q.dv + cross(q.ai * wi + q.aj * wj, q.n);
@@ -178,6 +191,10 @@ void System::compute_forces(int64_t step_index, const TeamPass* team) {
   // open(k, i, j, hi, hj). Returns kNone when every entry passed.
   auto pair_range = [&](std::size_t k0, std::size_t k1, ThreadEvents& ev,
                         auto&& open) -> int64_t {
+    // (local copies of the closure's pointers: through the closure the compiler reloads them
+    // after every store of the loop below, which may alias anything it cannot see)
+    PairEntry* const entries = pairs_.data();
+    uint8_t* const opened = popen;
     Batch B;
     for (std::size_t b0 = k0; b0 < k1; b0 += kBatch) {
       const int nb = int(std::min<std::size_t>(kBatch, k1 - b0));
@@ -191,9 +208,9 @@ void System::compute_forces(int64_t step_index, const TeamPass* team) {
           break;
         }
         const std::size_t k = b0 + std::size_t(B.at[m]);
-        PairEntry& e = pairs_[k];
-        if (!popen[k]) {
-          popen[k] = 1;
+        PairEntry& e = entries[k];
+        if (!opened[k]) {
+          opened[k] = 1;
           const Geometry g = geometry(e.i, e.j);
           const Vec3 xi{px[e.i], py[e.i], pz[e.i]};
           ev.pp.push_back({int64_t(k), CollisionEvent{t, xi + g.ai * g.n, dot(g.dv, g.n),
@@ -208,7 +225,7 @@ void System::compute_forces(int64_t step_index, const TeamPass* team) {
       // so their order does not matter; two lists, not one test per entry that would mispredict)
       for (int a = 0; a < B.na && B.apart[a] < stop; ++a) {
         const std::size_t k = b0 + std::size_t(B.apart[a]);
-        if (popen[k]) { popen[k] = 0; pairs_[k].s = Spring{}; }
+        if (opened[k]) { opened[k] = 0; entries[k].s = Spring{}; }
       }
       if (stop < nb) return int64_t(b0) + stop;
     }
@@ -273,7 +290,7 @@ void System::compute_forces(int64_t step_index, const TeamPass* team) {
     bx[i] = r.bx; by[i] = r.by; bz[i] = r.bz;
   };
   // an open pair's two records added at once (pair_range's open callback)
-  auto add_both = [&add](std::size_t, int32_t i, int32_t j, const Half& hi, const Half& hj) {
+  auto add_both = [add](std::size_t, int32_t i, int32_t j, const Half& hi, const Half& hj) {
     add(i, hi);
     add(j, hj);
   };
@@ -303,7 +320,8 @@ void System::compute_forces(int64_t step_index, const TeamPass* team) {
         const Segment& seg = segs_[g];
         if (seg.shared)
           bad = pair_range(seg.k0, seg.k1, ev,
-                           [&](std::size_t k, int32_t i, int32_t j, const Half& hi, const Half& hj) {
+                           [shared, hp, add](std::size_t k, int32_t i, int32_t j, const Half& hi,
+                                             const Half& hj) {
                              if (shared[i]) hp[2 * k] = hi;
                              else add(i, hi);
                              if (shared[j]) hp[2 * k + 1] = hj;
