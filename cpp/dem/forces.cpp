@@ -104,9 +104,8 @@ void System::compute_forces(int64_t step_index, const TeamPass* team) {
   struct Batch {
     // per touching entry, in list order: its place in the batch, its particles, their
     // materials, their centre distance, its spring before the step (zero for a new contact)
-    // [N]; then from pass (b)
-    // the overlap over the limit, the updated spring [N], what it adds to body i (ax, ay, az,
-    // bx, by, bz) and to body j
+    // [N]; then from pass (b) the overlap over the limit, the updated spring [N], what it adds
+    // to body i (ax, ay, az, bx, by, bz) and to body j
     int32_t at[kBatch], ti[kBatch], tj[kBatch];
     int32_t apart[kBatch];  // the places of the entries apart, in list order
     int nt = 0, na = 0;     // the numbers touching and apart
