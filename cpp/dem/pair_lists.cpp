@@ -346,8 +346,9 @@ void System::rebuild_verlet() {
 #pragma omp barrier
 #pragma omp single
         {
-          for (int q = 0; q < nt; ++q) at[q + 1] = at[q] + part[q].size();
-          pairs_.resize(at[nt]);
+          // (the T threads that run, which OpenMP may make fewer than nt: their parts only)
+          for (int q = 0; q < T; ++q) at[q + 1] = at[q] + part[q].size();
+          pairs_.resize(at[T]);
         }
         std::copy(part[t].begin(), part[t].end(), pairs_.begin() + std::ptrdiff_t(at[t]));
       }
