@@ -39,12 +39,18 @@ def test_every_marked_loop_is_vectorised(target, widths):
     targets, rows = widths
     if target not in targets:
         pytest.skip(f"no compiler for {target} here ({vector_loops.TARGETS[target][0]})")
-    # the loops were found: 28 in the gas solver's sources and 1 in its lanes.hpp, 5 in the DEM, 7 in
-    # the coupling
+    # the loops were found: 30 in the gas solver's sources (two of them on avx2 only, one on the other
+    # paths only) and 1 in its lanes.hpp, 5 in the DEM, 7 in the coupling
     assert len(rows) >= 41
+    # (a loop that an `#if` on the instruction set leaves out of this path is not there to check)
     scalar = [f"{Path(r['source']).name}:{r['line']} ({r['function']}: {r['loop']})"
-              for r in rows if r["bytes"][target] == 0 and target not in r["known_scalar"]]
+              for r in rows if r["bytes"][target] == 0 and target not in r["known_scalar"]
+              and target in r["compiled_on"]]
     assert not scalar, f"scalar on {target}: " + "; ".join(scalar)
+    # and a loop listed as compiled on other paths only (PATH_ONLY) is indeed absent from this one
+    stale = [f"{Path(r['source']).name}:{r['line']} ({r['function']})"
+             for r in rows if target not in r["compiled_on"] and r["reported"][target]]
+    assert not stale, f"compiled on {target}, though PATH_ONLY leaves it out: " + "; ".join(stale)
     # and every compiled version of it (a template, a generic lambda, a clone GCC made)
     partly = [f"{Path(r['source']).name}:{r['line']} ({r['function']}): {r['scalar_version'][target]}"
               for r in rows if r["scalar_version"][target]]

@@ -81,6 +81,12 @@ UNMARKED = [("cpp/dem/forces.cpp", "const int32_t i = B.ti[m], j = B.tj[m];"),
 KNOWN_SCALAR = {("cpp/coupling/exchange.hpp", "const InteriorPoint X = interior_point(AX.x0, AX.ih, p[3 * b]);",
                  "aarch64"): "its 24 corner loads are gathers, which NEON has no instruction for (GCC 12: "
                              "\"more than one data ref in stmt\"); the exchange is under 1 % of the main job"}
+# Loops that an `#if` on the instruction set compiles on some paths only (another form of the
+# same kernel runs on the others): (source, a text of the loop's first three lines) -> those
+# paths. The test asserts them there, and that they are absent elsewhere (the table: "not compiled").
+PATH_ONLY = {("cpp/cfd/poisson.cpp", "g[i] = (b[P] + cx[P] * x[P - 1]"): ("avx2",),
+             ("cpp/cfd/poisson.cpp", "xr[i] = blend((i & 1) == pc"): ("avx2",),
+             ("cpp/cfd/poisson.cpp", "const long P = Q + 2 * q;"): ("baseline", "avx512", "aarch64")}
 # the product's flags (CMakeLists.txt: POWDERSTREAM_CXX_FLAGS less the warnings) and OpenMP
 FLAGS = ["-std=c++20", "-O3", "-ffp-contract=off", "-fno-trapping-math", "-fopenmp"]
 TARGETS = {"baseline": ("g++", "-march=x86-64"), "avx2": ("g++", "-march=x86-64-v3"),
@@ -212,11 +218,11 @@ def vector_report(target: str, source: str) -> list[dict]:
 def loop_widths(targets: list[str], jobs: int = 2) -> list[dict]:
     """Per marked loop: source, line, function, statement, the vector bytes per target (the widest
     of its compiled versions; 0: all scalar) and, per target, why a version of it stayed scalar
-    ("" if none did)."""
+    ("" if none did), the targets that compile it (PATH_ONLY) and whether GCC reported it per target."""
     with ThreadPoolExecutor(jobs) as pool:
         futures = {(t, s): pool.submit(vector_report, t, s) for t in targets for s in SOURCES}
         reports = {key: f.result() for key, f in futures.items()}
-    rows = []
+    rows, matched = [], set()
     for s in [*SOURCES, *INLINED_INTO]:
         lines = (ROOT / s).read_text().splitlines()
         loops = marked_loops(s, lines)
@@ -238,8 +244,18 @@ def loop_widths(targets: list[str], jobs: int = 2) -> list[dict]:
                                if not lp["bytes"] and (lp["line"], lp["col"]) in vec_at[t]), "") for t in targets}
             body = lines[line].strip() if line in unmarked else ""  # an unmarked loop's first body line
             known = {t: why for (src, key, t), why in KNOWN_SCALAR.items() if src == s and key in (stmt, body)}
+            head = " ".join(x.strip() for x in lines[line - 1:line + 3])
+            key = next((k for (src, k) in PATH_ONLY if src == s and k in head), None)
+            compiled = [t for t in targets if key is None or t in PATH_ONLY[(s, key)]]
+            if key is not None:
+                matched.add((s, key))
             rows.append({"source": s, "line": line, "function": function_of(lines, line), "loop": stmt,
-                         "bytes": widths, "scalar_version": scalar, "known_scalar": known})
+                         "bytes": widths, "scalar_version": scalar, "known_scalar": known,
+                         "compiled_on": compiled, "reported": {t: bool(mine[t]) for t in targets}})
+    # (a key that no loop matches any more would silently assert that loop on every path)
+    unmatched = [key for (src, key) in PATH_ONLY if src in SOURCES and (src, key) not in matched]
+    if unmatched:
+        raise ValueError(f"PATH_ONLY: no marked loop matches {unmatched}")
     return rows
 
 
@@ -278,14 +294,17 @@ def render(rows: list[dict], targets: list[str], command: str) -> str:
          "|---|---|---|---|" + "---|" * len(targets)]
     for r in rows:
         cells = [(str(r["bytes"][t]) + (" + scalar" if r["scalar_version"][t] else "")) if r["bytes"][t]
+                 else "not compiled" if t not in r["compiled_on"]
                  else "**scalar**" + (" (known)" if t in r["known_scalar"] else "") for t in targets]
         loop = r["loop"].replace("|", "\\|")
         if len(loop) > 60:
             loop = loop[:57] + "..."
         L.append(f"| `{Path(r['source']).name}` | {r['line']} | `{r['function']}` | `{loop}` | " + " | ".join(cells) + " |")
     counts = {t: sum(1 for r in rows if r["bytes"][t] and not r["scalar_version"][t]) for t in targets}
-    L += ["", "Vectorised in every compiled version: " + ", ".join(f"{t} {counts[t]} of {len(rows)}" for t in targets)
-          + "."]
+    compiled = {t: sum(1 for r in rows if t in r["compiled_on"]) for t in targets}
+    L += ["", "Vectorised in every compiled version: " + ", ".join(f"{t} {counts[t]} of {compiled[t]}" for t in targets)
+          + f" (of the {len(rows)} loops, those the path compiles: PATH_ONLY lists the loops that an `#if` on the "
+          "instruction set compiles on some paths only)."]
     L += [f"Known scalar on {t}: `{Path(r['source']).name}` {r['line']} (`{r['function']}`): {r['known_scalar'][t]}."
           for r in rows for t in targets if t in r["known_scalar"] and not r["bytes"][t]]
     L += [""]

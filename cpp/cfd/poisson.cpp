@@ -350,18 +350,60 @@ void fill_periodic_impl(const Level& L, T* a) {
 inline double now() { return cpu_now(); }
 
 // One red-black Gauss-Seidel half-sweep of the row starting at padded index P0: the cells with
-// (i + par) even are updated. Computed over whole chunks of the row into a buffer, then
-// selected, so that both loops vectorise (an updated cell reads only cells of the other
-// colour, which this half-sweep does not change: the result equals the cell-by-cell sweep).
-// MODE 0: Gauss-Seidel (the coarsest level); 1: over-relaxed where the old value is 0 (no load
-// of it); 2: over-relaxed (SOR), see Poisson::omega_.
+// (i + par) even are updated; an updated cell reads only cells of the other colour, which this
+// half-sweep does not change, so the order within the row is free (the result equals the
+// cell-by-cell sweep). MODE 0: Gauss-Seidel (the coarsest level); 1: over-relaxed where the old
+// value is 0 (no load of it); 2: over-relaxed (SOR), see Poisson::omega_.
+template <int MODE>
+inline float gs_update(float g, float old, float omega) {
+  if constexpr (MODE == 0)
+    return g;
+  else if constexpr (MODE == 1)
+    return omega * g;
+  else
+    return omega * g + (1.0f - omega) * old;
+}
+
+#if defined(__AVX2__) && !defined(__AVX512F__)
+// AVX2: every cell of a chunk of the row is computed with contiguous loads into a buffer, then
+// the cells of the colour are blended into x: twice the arithmetic, but no de-interleaving and
+// no stride-2 store, which AVX2 has only as one extract per element (the V-cycle ran 1.3x as
+// fast so: benchmarks/cfd/results/kernels_simd_avx2_halfsweep.md). The buffer is needed:
+// blended in place, each vector's load of x[P - 1] would wait for the store before it (a
+// store-forwarding stall, 6x slower). The same arithmetic per updated cell, so the same bits.
 template <int MODE>
 inline void gs_row(float* __restrict x, const float* __restrict b, const float* __restrict cx,
                    const float* __restrict cy, const float* __restrict cz,
                    const float* __restrict id, long P0, int nx, long sy, long sz, int par,
                    float omega) {
-  // the cells i = par, par + 2, ...: a stride-2 loop (the compiler de-interleaves the loads);
-  // an updated cell reads only cells of the other colour, so the order within the row is free
+  constexpr int kChunk = 512;
+  float g[kChunk];
+  for (int c0 = 0; c0 < nx; c0 += kChunk) {
+    const int n = nx - c0 < kChunk ? nx - c0 : kChunk;
+    const long Q = P0 + c0;
+#pragma omp simd
+    for (int i = 0; i < n; ++i) {
+      const long P = Q + i;
+      g[i] = (b[P] + cx[P] * x[P - 1] + cx[P + 1] * x[P + 1] + cy[P] * x[P - sy] +
+              cy[P + sy] * x[P + sy] + cz[P] * x[P - sz] + cz[P + sz] * x[P + sz]) *
+             id[P];
+    }
+    float* __restrict xr = x + Q;
+    const int pc = (par + c0) & 1;
+#pragma omp simd
+    for (int i = 0; i < n; ++i)
+      xr[i] = blend((i & 1) == pc, gs_update<MODE>(g[i], xr[i], omega), xr[i]);
+  }
+}
+#else
+// The cells i = par, par + 2, ... as a stride-2 loop: the compiler de-interleaves the loads (and
+// interleaves the stores) with shuffles, which SSE2, NEON (ld2/st2) and AVX-512 (two-source
+// permutes) have cheaply.
+template <int MODE>
+inline void gs_row(float* __restrict x, const float* __restrict b, const float* __restrict cx,
+                   const float* __restrict cy, const float* __restrict cz,
+                   const float* __restrict id, long P0, int nx, long sy, long sz, int par,
+                   float omega) {
   const long Q = P0 + par;
   const int m = (nx - par + 1) / 2;
 #pragma omp simd
@@ -370,14 +412,10 @@ inline void gs_row(float* __restrict x, const float* __restrict b, const float* 
     const float g = (b[P] + cx[P] * x[P - 1] + cx[P + 1] * x[P + 1] + cy[P] * x[P - sy] +
                      cy[P + sy] * x[P + sy] + cz[P] * x[P - sz] + cz[P + sz] * x[P + sz]) *
                     id[P];
-    if constexpr (MODE == 0)
-      x[P] = g;
-    else if constexpr (MODE == 1)
-      x[P] = omega * g;
-    else
-      x[P] = omega * g + (1.0f - omega) * x[P];
+    x[P] = gs_update<MODE>(g, x[P], omega);
   }
 }
+#endif
 
 // r = b - A x over one row (single precision, the V-cycle's residual).
 inline void residual_row(const float* __restrict x, const float* __restrict b,
