@@ -39,16 +39,17 @@ def test_cfd_step_and_cells():
 
 
 @pytest.mark.parametrize("mode, threads, measured", [
-    ("four_way", 2, (177.7, 210.7, 233.0)),
+    ("four_way", 2, (173.3, 178.5, 183.9)),
     ("ballistic", 2, (6.8, 6.2)),
 ])
 def test_wall_time_estimate_within_30_percent_of_measured_runs(mode, threads, measured):
     """check's wall-time estimate of the main job (built-in default case, 10 ms, 2 threads) and of
     the same case in ballistic mode against every run measured on the reference machine
-    (benchmarks/coupling/results/before_after.md, sitting 4, and the quiet run of
-    main_job_under_load_avx2.md: quiet 2-vCPU AMD EPYC with AVX2): within 30 % (the runs of the
-    record spread from -14 % to +12 % about their mean; the constant is calibrated on the four_way mean,
-    so this checks that the estimated steps and cells follow the run's)."""
+    (benchmarks/coupling/results/before_after.md, sitting 5 for four_way and sitting 4 for
+    ballistic, and the quiet run of main_job_under_load_avx2_2.md: quiet 2-vCPU AMD EPYC with AVX2):
+    within 30 % (the runs of one build on this machine spread by up to 19 % between sittings,
+    before_after.md; the constant is calibrated on the four_way mean, so this checks that the
+    estimated steps and cells follow the run's)."""
     case = Case.default()
     case.coupling.mode = mode
     case.run.threads = threads

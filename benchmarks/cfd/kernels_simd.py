@@ -213,12 +213,17 @@ def write_md(rec: dict, path: Path) -> None:
           "branches. Only AVX-512's masked operations could vectorise that (hence \"only with 512-bit "
           "masks\"). Now: bit blends (`cpp/cfd/lanes.hpp`), unconditional loads, `&` conditions; the plain runs' "
           "row ends join the vectorised loop.",
-          "- The same bits: the fields hash of each build after the same steps. The old sources differ between "
-          "SSE2 and AVX2 because their `omp simd` reductions (pressure CG, right-hand side floor) keep one partial "
-          "sum per vector lane; the new ones sum through 8 partial sums fixed by the source.",
-          "- The pressure solve, the correction and the face forces run at the STREAM rate already (memory bound; "
-          "their best-vs-baseline ratios are those of the bandwidth); the momentum sweep is compute bound (three "
-          "van Leer values with a division each per face, 4 lanes).",
+          "- The same bits: the fields hash of each build after the same steps."
+          + (" The old sources differ between SSE2 and AVX2 because their `omp simd` reductions (pressure CG, "
+             "right-hand side floor) keep one partial sum per vector lane; the new ones sum through 8 partial sums "
+             "fixed by the source." if not all(s["same_bits_old_across_isas"] for s in rec["results"].values())
+             else " The new sources sum through 8 partial sums fixed by the source (lanes.hpp), whatever the "
+             "vector width."),
+          "- The correction, the face forces and the pressure solve's CG passes run near the STREAM rate (memory "
+          "bound; their best-vs-baseline ratios are those of the bandwidth); the momentum sweep is compute bound "
+          "(three van Leer values with a division each per face, 4 lanes), and so are the V-cycle's red-black "
+          "half-sweeps (on AVX2 computed over every cell of a row and blended, since AVX2 has no cheap stride-2 "
+          "store: `cpp/cfd/poisson.cpp`, gs_row).",
           "- The x86 baseline path keeps plain selects (a scalar bit blend is slow there), so it runs at the old "
           "baseline speed with the same results.", ""]
     path.write_text("\n".join(L) + "\n")

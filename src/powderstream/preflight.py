@@ -29,8 +29,8 @@ The cost estimate is an order-of-magnitude guide for planning a run, not a predi
 * the wall time: WALL_PER_CELL_STEP x the gas cell-steps (coupled run and steady start) x
   2 / threads + WALL_OVERHEAD, calibrated on the main job measured on the project's 2-vCPU AMD
   EPYC machine with AVX2 and nothing else running (benchmarks/coupling/results/before_after.md,
-  sitting 4: 177.7 to 233.0 s for the default case, 10 ms four_way, 2 threads; 6.2 to 6.8 s for
-  it in ballistic mode). Another CPU scales it by its speed; shared cores make it several times
+  sitting 5, and main_job_under_load_avx2_2.md: 173.3 to 183.9 s for the default case, 10 ms
+  four_way, 2 threads; sitting 4: 6.2 to 6.8 s for it in ballistic mode). Another CPU scales it by its speed; shared cores make it several times
   longer.
 """
 
@@ -45,8 +45,8 @@ __all__ = ["cost_estimate", "cost_text", "summary_tree", "check", "check_text"]
 #: peak / mean outlet speed of a jet on the gas grid [-] (module docstring)
 PEAK_SPEED_RATIO = 1.5
 #: [s] wall time per gas cell and step with 2 threads on the reference machine (module docstring):
-#: (207.1 s mean of the three main-job runs - WALL_OVERHEAD) / the main job's estimated 1.316e9 cell-steps
-WALL_PER_CELL_STEP = 1.52e-7
+#: (178.6 s mean of the three main-job runs - WALL_OVERHEAD) / the main job's estimated 1.315e9 cell-steps
+WALL_PER_CELL_STEP = 1.31e-7
 #: [s] what a run costs besides the gas (start-up, DEM, figures): the ballistic main job's 6.2-6.8 s
 WALL_OVERHEAD = 6.5
 #: the machine the wall-time estimate is calibrated on
