@@ -30,8 +30,8 @@ The cost estimate is an order-of-magnitude guide for planning a run, not a predi
   2 / threads + WALL_OVERHEAD, calibrated on the main job measured on the project's 2-vCPU AMD
   EPYC machine with AVX2 and nothing else running (benchmarks/coupling/results/before_after.md,
   sitting 5, and main_job_under_load_avx2_2.md: 173.3 to 183.9 s for the default case, 10 ms
-  four_way, 2 threads; sitting 4: 6.2 to 6.8 s for it in ballistic mode). Another CPU scales it by its speed; shared cores make it several times
-  longer.
+  four_way, 2 threads; sitting 4: 6.2 to 6.8 s for it in ballistic mode). Another CPU scales it
+  by its speed; shared cores make it several times longer.
 """
 
 from __future__ import annotations
