@@ -84,7 +84,7 @@ KNOWN_SCALAR = {("cpp/coupling/exchange.hpp", "const InteriorPoint X = interior_
 # Loops that an `#if` on the instruction set compiles on some paths only (another form of the
 # same kernel runs on the others): (source, a text of the loop's first three lines) -> those
 # paths. The test asserts them there, and that they are absent elsewhere (the table: "not compiled").
-PATH_ONLY = {("cpp/cfd/poisson.cpp", "g[i] = (b[P] + cx[P] * x[P - 1]"): ("avx2",),
+PATH_ONLY = {("cpp/cfd/poisson.cpp", "g[i] = gs_value(x, b, cx, cy, cz, id, Q + i, sy, sz);"): ("avx2",),
              ("cpp/cfd/poisson.cpp", "xr[i] = blend((i & 1) == pc"): ("avx2",),
              ("cpp/cfd/poisson.cpp", "const long P = Q + 2 * q;"): ("baseline", "avx512", "aarch64")}
 # the product's flags (CMakeLists.txt: POWDERSTREAM_CXX_FLAGS less the warnings) and OpenMP

@@ -354,6 +354,17 @@ inline double now() { return cpu_now(); }
 // half-sweep does not change, so the order within the row is free (the result equals the
 // cell-by-cell sweep). MODE 0: Gauss-Seidel (the coarsest level); 1: over-relaxed where the old
 // value is 0 (no load of it); 2: over-relaxed (SOR), see Poisson::omega_.
+// The Gauss-Seidel value of cell P, (b + sum of the neighbours' couplings) / diag: the one
+// expression of both forms of the half-sweep below.
+inline __attribute__((always_inline)) float gs_value(
+    const float* __restrict x, const float* __restrict b, const float* __restrict cx,
+    const float* __restrict cy, const float* __restrict cz, const float* __restrict id, long P,
+    long sy, long sz) {
+  return (b[P] + cx[P] * x[P - 1] + cx[P + 1] * x[P + 1] + cy[P] * x[P - sy] +
+          cy[P + sy] * x[P + sy] + cz[P] * x[P - sz] + cz[P + sz] * x[P + sz]) *
+         id[P];
+}
+
 template <int MODE>
 inline float gs_update(float g, float old, float omega) {
   if constexpr (MODE == 0)
@@ -382,12 +393,7 @@ inline void gs_row(float* __restrict x, const float* __restrict b, const float* 
     const int n = nx - c0 < kChunk ? nx - c0 : kChunk;
     const long Q = P0 + c0;
 #pragma omp simd
-    for (int i = 0; i < n; ++i) {
-      const long P = Q + i;
-      g[i] = (b[P] + cx[P] * x[P - 1] + cx[P + 1] * x[P + 1] + cy[P] * x[P - sy] +
-              cy[P + sy] * x[P + sy] + cz[P] * x[P - sz] + cz[P + sz] * x[P + sz]) *
-             id[P];
-    }
+    for (int i = 0; i < n; ++i) g[i] = gs_value(x, b, cx, cy, cz, id, Q + i, sy, sz);
     float* __restrict xr = x + Q;
     const int pc = (par + c0) & 1;
 #pragma omp simd
@@ -396,9 +402,9 @@ inline void gs_row(float* __restrict x, const float* __restrict b, const float* 
   }
 }
 #else
-// The cells i = par, par + 2, ... as a stride-2 loop: the compiler de-interleaves the loads (and
-// interleaves the stores) with shuffles, which SSE2, NEON (ld2/st2) and AVX-512 (two-source
-// permutes) have cheaply.
+// The cells i = par, par + 2, ... as a stride-2 loop. On SSE2 it is the faster form (the blends
+// there are plain selects); NEON (ld2/st2) and AVX-512 (two-source permutes) de-interleave
+// without one extract per element, and the other form was not measured there.
 template <int MODE>
 inline void gs_row(float* __restrict x, const float* __restrict b, const float* __restrict cx,
                    const float* __restrict cy, const float* __restrict cz,
@@ -409,10 +415,7 @@ inline void gs_row(float* __restrict x, const float* __restrict b, const float* 
 #pragma omp simd
   for (int q = 0; q < m; ++q) {
     const long P = Q + 2 * q;
-    const float g = (b[P] + cx[P] * x[P - 1] + cx[P + 1] * x[P + 1] + cy[P] * x[P - sy] +
-                     cy[P + sy] * x[P + sy] + cz[P] * x[P - sz] + cz[P + sz] * x[P + sz]) *
-                    id[P];
-    x[P] = gs_update<MODE>(g, x[P], omega);
+    x[P] = gs_update<MODE>(gs_value(x, b, cx, cy, cz, id, P, sy, sz), x[P], omega);
   }
 }
 #endif
